@@ -1,0 +1,1 @@
+"""Reading and writing WOMD TFRecords (``tfrecord``) and encoding scenarios (``encode``)."""
