@@ -31,6 +31,8 @@ class RecordError(WayhomeError, ValueError):
     ``path`` and ``record`` (0-based index, or None when the file itself is bad) say where.
     """
 
+    ends_file = False  # True when nothing after this record of the file can be read
+
     def __init__(self, path: str, record: int | None, problem: str):
         self.path = str(path)
         self.record = record
@@ -43,11 +45,20 @@ class RecordError(WayhomeError, ValueError):
 
 
 class TruncatedFileError(RecordError):
-    """The file ends in the middle of a record."""
+    """The file ends in the middle of a record; nothing after it can be read."""
+
+    ends_file = True
 
 
 class CorruptRecordError(RecordError):
-    """A record's CRC32C does not match its bytes."""
+    """A record's data CRC32C does not match its bytes; the next record is still readable."""
+
+
+class FramingError(CorruptRecordError):
+    """A record's length header is corrupt (or the file is no TFRecord): the rest of the
+    file cannot be framed."""
+
+    ends_file = True
 
 
 class NotWomdError(RecordError):

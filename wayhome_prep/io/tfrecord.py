@@ -17,7 +17,7 @@ from typing import BinaryIO
 
 import google_crc32c
 
-from ..errors import CorruptRecordError, InputError, TruncatedFileError
+from ..errors import CorruptRecordError, FramingError, InputError, TruncatedFileError
 
 _HEADER = struct.Struct("<QI")
 _MASK_DELTA = 0xA282EAD8
@@ -64,7 +64,8 @@ def file_size(path: str) -> int:
 
 
 def expand_inputs(inputs: Sequence[str]) -> list[str]:
-    """Files, directories (their regular, non-hidden files) and globs -> sorted unique paths.
+    """Files, directories and globs -> sorted unique paths. A directory means its regular
+    files whose name contains "tfrecord" (as every WOMD shard's does); use a glob for others.
 
     The order is deterministic (sorted within each argument, arguments in the order given),
     because the store's part ids follow it.
@@ -82,9 +83,13 @@ def expand_inputs(inputs: Sequence[str]) -> list[str]:
     return out
 
 
+def _is_record_name(name: str) -> bool:
+    return not name.startswith(".") and "tfrecord" in name.lower() and not name.endswith(".tmp")
+
+
 def _expand_local(arg: str) -> list[str]:
     if os.path.isdir(arg):
-        names = sorted(n for n in os.listdir(arg) if not n.startswith("."))
+        names = sorted(n for n in os.listdir(arg) if _is_record_name(n))
         return [os.path.join(arg, n) for n in names if os.path.isfile(os.path.join(arg, n))]
     if any(c in arg for c in "*?["):
         return sorted(p for p in _glob.glob(arg) if os.path.isfile(p))
@@ -101,7 +106,7 @@ def _expand_url(arg: str) -> list[str]:
         if gfile.isdir(arg):
             base = arg.rstrip("/")
             return [f"{base}/{n}" for n in sorted(gfile.listdir(arg))
-                    if not n.startswith(".") and not gfile.isdir(f"{base}/{n}")]
+                    if _is_record_name(n) and not gfile.isdir(f"{base}/{n}")]
         if gfile.exists(arg):
             return [arg]
     except Exception as e:
@@ -135,10 +140,10 @@ def _read_header(f: BinaryIO, path: str, index: int) -> int | None:
         )
     length, length_crc = _HEADER.unpack(head)
     if masked_crc32c(head[:8]) != length_crc or length > MAX_RECORD_BYTES:
-        raise CorruptRecordError(
+        raise FramingError(
             path, index,
             "bad length header (CRC mismatch): not a TFRecord file, or corrupted; "
-            "the rest of the file cannot be framed",
+            "the rest of the file cannot be read",
         )
     return length
 
@@ -176,26 +181,35 @@ def iter_records(
             index += 1
 
 
-def count_records(path: str) -> int:
-    """Number of records, from the headers alone (seeks over the data of local files).
-
-    A truncated last record raises TruncatedFileError.
-    """
+def scan_records(path: str) -> tuple[int, Exception | None]:
+    """(number of complete records, the framing error that stopped the scan or None), from
+    the headers alone (seeks over the data of local files; CRCs of data are not checked)."""
     n = 0
     with open_binary(path) as f:
         size = file_size(path)
         pos = 0
         while True:
-            length = _read_header(f, path, n)
+            try:
+                length = _read_header(f, path, n)
+            except (TruncatedFileError, FramingError) as e:
+                return n, e
             if length is None:
-                return n
+                return n, None
             pos += _HEADER.size + length + 4
             if pos > size:
-                raise TruncatedFileError(
-                    path, n, f"file ends inside the record ({size - pos + length + 4} of {length + 4} bytes)"
-                )
+                got = size - (pos - length - 4)
+                return n, TruncatedFileError(
+                    path, n, f"file ends inside the record ({got} of {length + 4} bytes)")
             f.seek(pos)
             n += 1
+
+
+def count_records(path: str) -> int:
+    """Number of records; raises the framing error of a truncated or corrupted file."""
+    n, err = scan_records(path)
+    if err is not None:
+        raise err
+    return n
 
 
 def frame_record(data: bytes) -> bytes:

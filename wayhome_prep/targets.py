@@ -1,0 +1,75 @@
+"""Heatmap targets per horizon (numpy only).
+
+For horizon h (track step 10 + 10 h) at that horizon's px/m: the continuous target pixel
+(row, col) of the ground truth, whether it is observed and inside the grid, a heatmap —
+``gaussian``: exp(-d^2 / 2 sigma^2) around the continuous target (peak-normalised: 1 at the
+target itself, so <= 1 on pixel centres), cut to 0 beyond 3 sigma per axis; ``onehot``: 1 at
+the target pixel — all zeros when the target is unobserved or outside the grid; and the
+paper's sampling kernel ``floor(4 * gamma * lambda_h * ppm)`` px on the lateral (rows) and
+longitudinal (cols) axes, with Waymo's lambda interpolated between 3/5/8 s, at least 1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .geometry import in_grid, pixel_from_agent, pixel_index
+from .metrics import miss_thresholds
+from .specs import BuildSpec
+from .womd import CURRENT_STEP
+
+
+@dataclass(frozen=True, eq=False)
+class Targets:
+    heatmap: np.ndarray        # float16 [T, H, W]
+    target_px: np.ndarray      # float32 [T, 2] continuous (row, col); 0 where unobserved
+    target_valid: np.ndarray   # bool [T]
+    target_in_grid: np.ndarray  # bool [T]
+    kernel_px: np.ndarray      # int16 [T, 2] (rows = lateral, cols = longitudinal)
+
+
+def kernel_sizes(spec: BuildSpec, ppm_per_horizon: np.ndarray, gamma: float) -> np.ndarray:
+    """int16 [T, 2]: floor(4 * gamma * (lambda_lat, lambda_lon)(h) * ppm_h), at least 1."""
+    lat, lon = miss_thresholds(np.asarray(spec.horizons))
+    lam = np.stack([lat, lon], axis=-1)
+    k = np.floor(4.0 * gamma * lam * np.asarray(ppm_per_horizon)[:, None] + 1e-9)
+    return np.maximum(k, 1).astype(np.int16)
+
+
+def heatmap_targets(future: np.ndarray, spec: BuildSpec, ppm_per_topview: np.ndarray,
+                    gamma: float) -> Targets:
+    """future: float32 [80, 6] agent-frame ground truth (``features.ground_truth``)."""
+    grid = spec.grid
+    rows = np.array(spec.horizon_steps) - CURRENT_STEP - 1
+    ppm = np.asarray(ppm_per_topview, np.float64)[list(spec.horizon_topview)]
+    gt = future[rows].astype(np.float64)
+    valid = gt[:, 5] > 0
+    rc = pixel_from_agent(gt[:, :2], ppm, grid.anchor)
+    inside = valid & in_grid(rc, grid.height, grid.width)
+    heat = np.zeros((len(rows), grid.height, grid.width), np.float16)
+    for t in np.flatnonzero(inside):
+        _draw_target(heat[t], rc[t], spec)
+    return Targets(
+        heatmap=heat,
+        target_px=np.where(valid[:, None], rc, 0.0).astype(np.float32),
+        target_valid=valid,
+        target_in_grid=inside,
+        kernel_px=kernel_sizes(spec, ppm, gamma),
+    )
+
+
+def _draw_target(out: np.ndarray, rc: np.ndarray, spec: BuildSpec) -> None:
+    if spec.target.kind == "onehot":
+        r, c = pixel_index(rc)
+        out[r, c] = 1.0
+        return
+    sigma = spec.target.sigma_px
+    reach = 3.0 * sigma
+    h, w = out.shape
+    r0, r1 = max(int(np.ceil(rc[0] - reach)), 0), min(int(np.floor(rc[0] + reach)) + 1, h)
+    c0, c1 = max(int(np.ceil(rc[1] - reach)), 0), min(int(np.floor(rc[1] + reach)) + 1, w)
+    gr = np.exp(-0.5 * ((np.arange(r0, r1) - rc[0]) / sigma) ** 2)
+    gc = np.exp(-0.5 * ((np.arange(c0, c1) - rc[1]) / sigma) ** 2)
+    out[r0:r1, c0:c1] = np.outer(gr, gc)
