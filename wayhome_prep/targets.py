@@ -34,7 +34,9 @@ def kernel_sizes(spec: BuildSpec, ppm_per_horizon: np.ndarray, gamma: float) -> 
     """int16 [T, 2]: floor(4 * gamma * (lambda_lat, lambda_lon)(h) * ppm_h), at least 1."""
     lat, lon = miss_thresholds(np.asarray(spec.horizons))
     lam = np.stack([lat, lon], axis=-1)
-    k = np.floor(4.0 * gamma * lam * np.asarray(ppm_per_horizon)[:, None] + 1e-9)
+    # +1e-6: a size that is integral on paper (e.g. gamma * ppm = 1 for velocity scaling)
+    # must not lose a pixel to floating-point rounding
+    k = np.floor(4.0 * gamma * lam * np.asarray(ppm_per_horizon)[:, None] + 1e-6)
     return np.maximum(k, 1).astype(np.int16)
 
 
