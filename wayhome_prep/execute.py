@@ -40,7 +40,7 @@ def _execute_dask(units, job, on_done, workers, scheduler, fail_fast) -> None:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=logging.ERROR)
     try:
-        with Client(scheduler or cluster, set_as_default=False) as client:
+        with Client(scheduler or cluster) as client:
             fn = functools.partial(run_part, job=job)
             futures = client.map(fn, list(units), pure=False, key=[f"part-{u.part_id}" for u in units])
             by_key = {f.key: u for f, u in zip(futures, units)}

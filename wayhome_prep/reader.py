@@ -65,7 +65,7 @@ class StoreDataset:
                    f"({', '.join(missing[:5])}{' ...' if len(missing) > 5 else ''}); rerun the conversion to finish it")
             if not self.allow_incomplete:
                 raise StoreError(msg)
-            warnings.warn(msg + "; serving the complete parts only", stacklevel=3)
+            warnings.warn(msg + "; serving the complete parts only", stacklevel=4)
         order = [p for p in planned if p in by_id] or sorted(by_id)
         self.parts = [PartReader(fs, by_id[p], self.shapes, self.fields) for p in order]
         sizes = np.array([p.num_samples for p in self.parts], np.int64)
