@@ -127,15 +127,16 @@ def test_target_properties(speed, heading, yaw_rate, x0, y0, kind):
         heat = s["heatmap"][h].astype(np.float32)
         if s["target_in_grid"][h]:
             r, c = pixel_index(s["target_px"][h])
-            assert np.unravel_index(np.argmax(heat), heat.shape) == (r, c)
+            assert heat[r, c] == heat.max() > 0  # the ground-truth pixel holds the maximum
             assert heat.max() <= 1.0
             if kind == "onehot":
                 assert heat.sum() == 1.0
         else:
             assert heat.max() == 0.0
         lam = {0: (1.0, 2.0), 1: (1.8, 3.6), 2: (3.0, 6.0)}[h]
-        assert s["kernel_px"][h].tolist() == [max(1, int(np.floor(4 * gamma * lam[0] * ppm + 1e-6))),
-                                             max(1, int(np.floor(4 * gamma * lam[1] * ppm + 1e-6)))]
+        # from the stored float32 gamma and ppm: 1e-4 absorbs their rounding
+        assert s["kernel_px"][h].tolist() == [max(1, int(np.floor(4 * gamma * lam[0] * ppm + 1e-4))),
+                                             max(1, int(np.floor(4 * gamma * lam[1] * ppm + 1e-4)))]
 
 
 def test_gaussian_is_symmetric_and_peak_normalised():

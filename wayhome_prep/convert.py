@@ -8,6 +8,7 @@ own metadata, so a resumed conversion reports the same totals as a clean one.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
@@ -17,7 +18,7 @@ from .errors import RecordError, StoreError
 from .execute import execute
 from .io.tfrecord import expand_inputs, is_url, iter_records, scan_records
 from .parse import FORMATS, detect_format
-from .part import ON_ERROR, Job
+from .part import ON_ERROR, Job, run_part
 from .plan import Unit, plan_units
 from .specs import BuildSpec
 from .store.fs import StoreFS
@@ -173,7 +174,8 @@ def convert(inputs: Sequence[str], store_url: str, spec: BuildSpec, opts: Conver
     prog.samples = prog.resumed_samples = sum(int(a["num_samples"]) for a in done.values())
     job = Job(store_url, spec, opts.shard_size, opts.on_error, opts.fast_parse)
 
-    def on_done(unit: Unit, attrs: dict, runtime: dict) -> None:
+    def on_done(unit: Unit, result: tuple[dict, dict]) -> None:
+        attrs, runtime = result
         prog.parts_done += 1
         prog.samples += int(attrs["num_samples"])
         prog.peak_rss_mb = max(prog.peak_rss_mb, runtime["peak_rss_mb"])
@@ -183,7 +185,7 @@ def convert(inputs: Sequence[str], store_url: str, spec: BuildSpec, opts: Conver
     if on_progress:
         on_progress(prog)
     try:
-        execute(todo, job, on_done, opts.workers, opts.scheduler, fail_fast=True)
+        execute(todo, functools.partial(run_part, job=job), on_done, opts.workers, opts.scheduler)
     finally:
         attrs = read_root(fs)
         attrs["summary"] = summarize(fs, units)

@@ -14,11 +14,13 @@ The sampling algorithm of HOME (Gilles et al. 2021) as used by WayHome, batched:
 Pixels follow ``geometry``: integer (row, col) are pixel centres; agent frame +x ahead, +y
 left; ``col = c0 + x * ppm``, ``row = r0 - y * ppm``.
 
-Window sums are separable: a cumulative sum down the rows, a difference of two rows, then the
-same along the columns. Unlike a 2-D summed-area table this gives exact zeros for windows that
-hold only zeros and never negative sums for non-negative heatmaps. After a pick only the
-kernel sums whose window touches the suppressed window can change; they are recomputed from a
-small patch, so a pick costs O(kernel area), not O(H * W).
+Window sums are separable: a cumulative sum along the columns, a difference of two columns,
+then the same down the rows. Unlike a 2-D summed-area table this gives exact zeros for windows that
+hold only zeros and never negative sums for non-negative heatmaps. The sampler works in fixed
+point (each heatmap rounded to integer multiples of 2**-53 of its total mass), so its sums are
+exact and ties are decided as specified, not by rounding noise. After a pick only the kernel
+sums whose window touches the suppressed window change; they are recomputed from a small
+patch, so a pick costs O(kernel area) besides the argmax, not O(H * W) of sums.
 """
 
 from __future__ import annotations
@@ -91,9 +93,9 @@ def _box_sums(x: np.ndarray, row0: np.ndarray, col0: np.ndarray, ext: tuple, sha
     Windows extend ``ext`` = (up, down, left, right) pixels and are clipped to x.
     """
     up, down, left, right = ext
-    rows = _window_sums_axis1(x, row0, up, down, shape[0])                       # [B, n_r, M]
-    both = _window_sums_axis1(rows.transpose(0, 2, 1), col0, left, right, shape[1])  # [B, n_c, n_r]
-    return both.transpose(0, 2, 1)
+    # Columns first, on a transposed view, so that the row pass writes a C-ordered result.
+    cols = _window_sums_axis1(x.transpose(0, 2, 1), col0, left, right, shape[1])   # [B, n_c, N]
+    return _window_sums_axis1(cols.transpose(0, 2, 1), row0, up, down, shape[0])    # [B, n_r, n_c]
 
 
 def kernel_sum(heatmap, kernel_px) -> np.ndarray:
@@ -106,8 +108,7 @@ def kernel_sum(heatmap, kernel_px) -> np.ndarray:
     """
     hm, k, batch = _batch(heatmap, kernel_px)
     zero = np.zeros(len(hm), np.int64)
-    out = _box_sums(hm, zero, zero, _extents(k), hm.shape[1:])
-    return np.ascontiguousarray(out).reshape(batch + hm.shape[1:])
+    return _box_sums(hm, zero, zero, _extents(k), hm.shape[1:]).reshape(batch + hm.shape[1:])
 
 
 # ----------------------------------------------------------------------------- greedy sampling
@@ -128,15 +129,33 @@ def _rect(rows, used_r, cols, used_c):
     return np.nonzero(used_r[:, :, None] & used_c[:, None, :])
 
 
+def _fixed_point(hm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Heatmaps [B, H, W] as integer multiples of a power-of-two quantum 2**-shift, and shift [B].
+
+    The quantum is 2**(e - 52) for a total absolute mass below 2**e, so every partial and
+    window sum is an integer below 2**53: exact in float64 whatever the order of summation.
+    The rounding moves each pixel by at most 2**-53 of the heatmap's total mass.
+    """
+    mass = np.abs(hm).sum(axis=(1, 2))
+    if not np.isfinite(mass).all():
+        raise ValueError("heatmap mass overflows float64")
+    shift = 52 - np.frexp(mass)[1]
+    out = np.ldexp(hm, shift[:, None, None])
+    return np.round(out, out=out), shift
+
+
 class _Greedy:
     """Working state of one batched greedy run: heatmap, kernel sums, inadmissible pixels.
 
-    ``work`` is the heatmap [B, H, W] with Pr zero rows below and Pc zero columns right, so a
-    fixed-size patch can be cut anywhere; zeros there equal clipping at the border.
+    ``work`` is the heatmap [B, H, W] in fixed point (``_fixed_point``: sums are exact, so
+    ties are true ties and a sum does not depend on which patch computed it) with Pr zero
+    rows below and Pc zero columns right, so a fixed-size patch can be cut anywhere; zeros
+    there equal clipping at the border. ``sums`` are in quanta, -inf where banned.
     """
 
     def __init__(self, hm: np.ndarray, k: np.ndarray):
         b, self.h, self.w = hm.shape
+        hm, self.shift = _fixed_point(hm)
         self.ext = _extents(k)
         self.k_max = k.max(axis=0)
         # Patch a refresh reads: up to 2k - 1 affected outputs plus their windows, per axis.
@@ -145,7 +164,7 @@ class _Greedy:
         self.work[:, : self.h, : self.w] = hm
         zero = np.zeros(b, np.int64)
         grid = self.work[:, : self.h, : self.w]
-        self.sums = np.ascontiguousarray(_box_sums(grid, zero, zero, self.ext, (self.h, self.w)))
+        self.sums = _box_sums(grid, zero, zero, self.ext, (self.h, self.w))
         self.banned = np.zeros(hm.shape, bool)
 
     def best(self) -> tuple[np.ndarray, np.ndarray]:
@@ -194,10 +213,13 @@ def sample_heatmap(heatmap, kernel_px, n: int = MAX_PREDICTIONS) -> tuple[np.nda
     Returns ``rc`` float64 [..., n, 2], the picked pixel centres (row, col) (integers), and
     ``confidence`` float64 [..., n], each pick's kernel sum at the time it was picked.
 
-    Picks are in decreasing order of confidence up to ties, never inside an earlier pick's
-    window (see the module docstring); ties go to the lowest flat index. When every pixel has
-    become inadmissible before n picks, the remaining picks repeat the last pick with
-    confidence 0. Admissible pixels whose window holds no mass are still picked (confidence 0).
+    Picks come in decreasing order of confidence, never inside an earlier pick's window (see
+    the module docstring); ties go to the lowest flat index. Sums are taken in fixed point
+    (each pixel rounded to 2**-53 of the heatmap's total mass), so they are exact: equal
+    masses are true ties, and a result does not depend on the rest of the batch.
+    When every pixel has become inadmissible before n picks, the remaining picks repeat the
+    last pick with confidence 0. Admissible pixels whose window holds no mass are still
+    picked, with confidence 0.
     """
     if int(n) != n or n < 1:
         raise ValueError(f"n must be a positive integer, got {n!r}")
@@ -206,7 +228,8 @@ def sample_heatmap(heatmap, kernel_px, n: int = MAX_PREDICTIONS) -> tuple[np.nda
     rc = np.zeros((len(hm), n, 2))
     conf = np.zeros((len(hm), n))
     if len(hm):
-        state, hm = _Greedy(hm, k), None   # the state holds its own copy
+        state = _Greedy(hm, k)
+        del hm                              # the state holds its own fixed-point copy
         _greedy(state, rc, conf)
     return rc.reshape(batch + (n, 2)), conf.reshape(batch + (n,))
 
@@ -221,7 +244,7 @@ def _greedy(state: _Greedy, rc: np.ndarray, conf: np.ndarray) -> None:
             r = np.where(done, rc[:, p - 1, 0], r).astype(np.int64)
             c = np.where(done, rc[:, p - 1, 1], c).astype(np.int64)
             best = np.where(done, 0.0, best)
-        rc[:, p, 0], rc[:, p, 1], conf[:, p] = r, c, best
+        rc[:, p, 0], rc[:, p, 1], conf[:, p] = r, c, np.ldexp(best, -state.shift)
         state.suppress(r, c)
 
 
@@ -261,8 +284,9 @@ def pixels_to_world(rc, ppm, anchor_rc, origin_world, heading_world) -> np.ndarr
 
     ppm [...], origin_world [..., 2] (m) and heading_world [...] (rad) are per sample (the
     store's ``ppm`` of the horizon's top view, ``origin_world``, ``heading_world``), aligned
-    with the *leading* axes of rc: for rc [B, T, n, 2] pass ppm [B, T] (or [B, 1]),
-    origin_world [B, 2], heading_world [B]. Scalars and a single [2] origin broadcast to all.
+    with the *leading* axes of rc: for rc [B, T, n, 2] pass ppm [B, T] (the store's [B, S]
+    ppm indexed by the horizon -> top view map, or [B, 1]), origin_world [B, 2] and
+    heading_world [B]. Scalars and a single [2] origin broadcast to all.
     """
     q = np.asarray(rc, np.float64)
     lead = q.shape[:-1]

@@ -152,6 +152,8 @@ def evaluate(pred_xy, gt_xy, gt_heading, gt_valid, speed, object_type,
     any type; it is not the leaderboard's mean over types. Values are nan when n == 0.
     """
     horizons = [float(h) for h in horizons_s]
+    if len(set(horizons)) != len(horizons):
+        raise ValueError(f"horizons_s must be distinct, got {list(horizons_s)}")
     pred = np.asarray(pred_xy, np.float64)
     _check_shape("pred_xy", pred, (None, len(horizons), None, 2))
     n, nh = pred.shape[:2]

@@ -107,13 +107,24 @@ class StoreDataset:
 
     def batch(self, indices: Sequence[int]) -> dict[str, np.ndarray]:
         """Samples ``indices`` stacked: dict of [B, ...] arrays."""
-        idx = [int(i) for i in indices]
-        out = {f: np.empty((len(idx), *self.shapes[f]), BY_NAME[f].dtype) for f in self.fields}
-        for b, i in enumerate(idx):
-            p, j = self.locate(i)
+        idx = np.asarray(indices, np.int64).reshape(-1)
+        n = len(self)
+        if idx.size and (idx.min() < -n or idx.max() >= n):
+            raise IndexError(f"sample index out of range (the store has {n})")
+        idx %= max(n, 1)
+        part_of = np.searchsorted(self.offsets, idx, side="right") - 1
+        within = idx - self.offsets[part_of]
+        out = {f: np.empty((idx.size, *self.shapes[f]), BY_NAME[f].dtype) for f in self.fields}
+        for p in np.unique(part_of).tolist():
+            rows = np.flatnonzero(part_of == p)
             part = self.parts[p]
             for f in self.fields:
-                part.read_into(f, j, out[f][b])
+                if part.is_tiny(f):  # cached per part: one gather
+                    out[f][rows] = part.tiny(f)[within[rows]]
+                    continue
+                dst = out[f]
+                for b in rows.tolist():
+                    part.read_into(f, int(within[b]), dst[b])
         return self._finish(out, batched=True)
 
     @staticmethod

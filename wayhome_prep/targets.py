@@ -30,14 +30,20 @@ class Targets:
     kernel_px: np.ndarray      # int16 [T, 2] (rows = lateral, cols = longitudinal)
 
 
-def kernel_sizes(spec: BuildSpec, ppm_per_horizon: np.ndarray, gamma: float) -> np.ndarray:
-    """int16 [T, 2]: floor(4 * gamma * (lambda_lat, lambda_lon)(h) * ppm_h), at least 1."""
-    lat, lon = miss_thresholds(np.asarray(spec.horizons))
-    lam = np.stack([lat, lon], axis=-1)
+def kernel_size(gamma, horizon_s, ppm) -> np.ndarray:
+    """int16 [..., 2]: floor(4 * gamma * (lambda_lat, lambda_lon)(h) * ppm), at least 1; the
+    arguments broadcast."""
+    lat, lon = miss_thresholds(np.asarray(horizon_s, np.float64))
+    lam = np.stack(np.broadcast_arrays(lat, lon), axis=-1)
+    scale = 4.0 * np.asarray(gamma, np.float64) * np.asarray(ppm, np.float64)
     # +1e-6: a size that is integral on paper (e.g. gamma * ppm = 1 for velocity scaling)
     # must not lose a pixel to floating-point rounding
-    k = np.floor(4.0 * gamma * lam * np.asarray(ppm_per_horizon)[:, None] + 1e-6)
-    return np.maximum(k, 1).astype(np.int16)
+    return np.maximum(np.floor(scale[..., None] * lam + 1e-6), 1).astype(np.int16)
+
+
+def kernel_sizes(spec: BuildSpec, ppm_per_horizon: np.ndarray, gamma: float) -> np.ndarray:
+    """int16 [T, 2] for the spec's horizons."""
+    return kernel_size(gamma, np.asarray(spec.horizons), np.asarray(ppm_per_horizon))
 
 
 def heatmap_targets(future: np.ndarray, spec: BuildSpec, ppm_per_topview: np.ndarray,
@@ -48,7 +54,8 @@ def heatmap_targets(future: np.ndarray, spec: BuildSpec, ppm_per_topview: np.nda
     ppm = np.asarray(ppm_per_topview, np.float64)[list(spec.horizon_topview)]
     gt = future[rows].astype(np.float64)
     valid = gt[:, 5] > 0
-    rc = pixel_from_agent(gt[:, :2], ppm, grid.anchor)
+    # float32 first: the stored target_px, the in-grid flag and the heatmap agree exactly
+    rc = pixel_from_agent(gt[:, :2], ppm, grid.anchor).astype(np.float32).astype(np.float64)
     inside = valid & in_grid(rc, grid.height, grid.width)
     heat = np.zeros((len(rows), grid.height, grid.width), np.float16)
     for t in np.flatnonzero(inside):
@@ -67,7 +74,12 @@ def _draw_target(out: np.ndarray, rc: np.ndarray, spec: BuildSpec) -> None:
         r, c = pixel_index(rc)
         out[r, c] = 1.0
         return
-    sigma = spec.target.sigma_px
+    draw_gaussian(out, rc, spec.target.sigma_px)
+
+
+def draw_gaussian(out: np.ndarray, rc: np.ndarray, sigma: float) -> None:
+    """exp(-d^2 / 2 sigma^2) around continuous (row, col) into ``out`` [H, W], 0 beyond 3 sigma
+    per axis (separable: only the window is computed)."""
     reach = 3.0 * sigma
     h, w = out.shape
     r0, r1 = max(int(np.ceil(rc[0] - reach)), 0), min(int(np.floor(rc[0] + reach)) + 1, h)

@@ -39,18 +39,22 @@ def detect_format(data: bytes, path: str = "", record: int = 0) -> Format:
 
 
 def parse_record(
-    data: bytes, fmt: Format, path: str = "", record: int = -1, fast: bool = True
+    data: bytes, fmt: Format, path: str = "", record: int = -1, fast: bool = True,
+    tracks_only: bool = False,
 ) -> Scenario:
-    """Parse and validate one record; RecordError on any problem."""
+    """Parse and validate one record; RecordError on any problem. ``tracks_only`` skips the
+    map and the signals (for statistics over trajectories)."""
     try:
         if fmt == "tf_example":
             from .example import parse_example  # noqa: PLC0415
 
-            scn = parse_example(data, path, record)
+            scn = parse_example(data, path, record, tracks_only)
         elif fast:
             from .fast import parse_fast  # noqa: PLC0415
+            from .protos import scenario_pb2  # noqa: PLC0415
 
-            scn = parse_fast(data, path, record)
+            scenario_pb2()  # the fast path falls back to the protos: require them up front
+            scn = parse_fast(data, path, record, tracks_only)
         else:
             from .reference import parse_reference  # noqa: PLC0415
 

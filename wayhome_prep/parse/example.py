@@ -217,7 +217,8 @@ def _lights(ft: _Features) -> TrafficLights:
                          out.stop_points[:, :width].copy(), out.valid[:, :width].copy())
 
 
-def scenario_from_features(feats: dict, source: str = "", record_index: int = -1) -> Scenario:
+def scenario_from_features(feats: dict, source: str = "", record_index: int = -1,
+                           tracks_only: bool = False) -> Scenario:
     """Decoded tf.Example features -> Scenario (unvalidated)."""
     ft = _Features(feats)
     ids_f = ft.get("state/id", "float", (-1,))
@@ -253,12 +254,13 @@ def scenario_from_features(feats: dict, source: str = "", record_index: int = -1
         predict_difficulty=difficulty[pred_slots].astype(np.int8),
         sdc_index=int(slot_to_track[sdc_slots[0]]) if sdc_slots.size else -1,
         interest_ids=ids_f[interest_slots].astype(np.int64),
-        roadmap=_roadmap(ft),
-        lights=_lights(ft),
+        roadmap=RoadMap.empty() if tracks_only else _roadmap(ft),
+        lights=TrafficLights.empty() if tracks_only else _lights(ft),
         source=source,
         record_index=record_index,
     )
 
 
-def parse_example(data: bytes, source: str = "", record_index: int = -1) -> Scenario:
-    return scenario_from_features(decode_example(data), source, record_index)
+def parse_example(data: bytes, source: str = "", record_index: int = -1,
+                  tracks_only: bool = False) -> Scenario:
+    return scenario_from_features(decode_example(data), source, record_index, tracks_only)

@@ -701,17 +701,19 @@ def _decode_lane_states(buf, arr, rec, flat, ints):
 
 
 # ------------------------------------------------------------------------ top level
-def parse_fast(data: bytes, source: str = "", record_index: int = -1) -> Scenario:
-    """Scenario proto bytes -> Scenario (unvalidated). Identical to ``parse_reference``."""
+def parse_fast(data: bytes, source: str = "", record_index: int = -1,
+               tracks_only: bool = False) -> Scenario:
+    """Scenario proto bytes -> Scenario (unvalidated). Identical to ``parse_reference``
+    (``tracks_only``: without map and signals)."""
     try:
-        return _parse(data, source, record_index)
+        return _parse(data, source, record_index, tracks_only)
     except (_Fallback, WireError, IndexError):
         from .reference import parse_reference  # noqa: PLC0415
 
         return parse_reference(data, source, record_index)
 
 
-def _parse(buf: bytes, source: str, record_index: int) -> Scenario:
+def _parse(buf: bytes, source: str, record_index: int, tracks_only: bool = False) -> Scenario:
     arr = np.frombuffer(buf, np.uint8)
     sid, sdc, current = "", -1, None
     interest: list[int] = []
@@ -763,8 +765,8 @@ def _parse(buf: bytes, source: str, record_index: int) -> Scenario:
         predict_difficulty=np.array(pdiff, np.int8),
         sdc_index=sdc,
         interest_ids=np.array(interest, np.int64),
-        roadmap=_roadmap(buf, arr, feats),
-        lights=_lights(buf, arr, dyn),
+        roadmap=RoadMap.empty() if tracks_only else _roadmap(buf, arr, feats),
+        lights=TrafficLights.empty() if tracks_only else _lights(buf, arr, dyn),
         source=source,
         record_index=record_index,
     )

@@ -98,6 +98,13 @@ class PartReader:
             self._index[(name, shard)] = idx
         return key, idx
 
+    def is_tiny(self, name: str) -> bool:
+        return not self.meta[name]["sharded"]
+
+    def tiny(self, name: str) -> np.ndarray:
+        """The whole (cached) array of a part-chunked field: [rows >= num_samples, ...]."""
+        return self._tiny_array(name)
+
     def _tiny_array(self, name: str) -> np.ndarray:
         arr = self._tiny.get(name)
         if arr is None:
