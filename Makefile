@@ -9,6 +9,11 @@ DEMO   := demo-out
 # The Waymo protos' wheel pins numpy 1.23.5 / tensorflow 2.13 (stale), so it goes in without deps.
 WAYMO  := waymo-open-dataset-tf-2-12-0==1.6.7
 
+# PyTorch only runs examples/train_torch.py in the tests (exactly this CPU build: it lies on
+# this machine kind's disk; any other spelling pulls a multi-GB CUDA build).
+TORCH  := torch==2.13.0
+TORCH_STAMP := $(VENV)/.torch
+
 .PHONY: install demo test bench docs clean
 
 install: $(STAMP)
@@ -24,7 +29,11 @@ $(STAMP): pyproject.toml Makefile
 demo: $(STAMP)
 	$(PY) -m wayhome_prep.demo $(DEMO)
 
-test: $(STAMP)
+$(TORCH_STAMP): $(STAMP)
+	$(PIP) install '$(TORCH)' || echo "note: $(TORCH) is not installable here; the PyTorch example test will be skipped"
+	touch $(TORCH_STAMP)
+
+test: $(STAMP) $(TORCH_STAMP)
 	$(PY) -m pytest -q -p no:cacheprovider
 
 bench: $(STAMP)

@@ -78,8 +78,12 @@ def test_time_table_sources(tmp_path):
     report = tmp_path / "coverage.json"
     report.write_text(json.dumps({"recommended": {"time_table": [[3, 4], [5, 2]]}}))
     assert load_time_table(str(report)) == ((3.0, 4.0), (5.0, 2.0))
+    report.write_text(json.dumps({"recommended": {"time_table": [[3, None], [5, 2.0]]}}))
+    assert load_time_table(str(report)) == ((5.0, 2.0),)
+    with pytest.raises(SettingsError, match=r"scaling\.time_table has no entry for horizon 3 s"):
+        BuildSpec(scaling=ScalingSpec("time", time_table=load_time_table(str(report))))
     report.write_text(json.dumps({"recommended": {"time_table": [[3, None]]}}))
-    with pytest.raises(SettingsError, match="no candidate px/m met the threshold at 3 s"):
+    with pytest.raises(SettingsError, match="no candidate px/m met the threshold at any horizon"):
         load_time_table(str(report))
     (tmp_path / "bad.toml").write_text("grid = [")
     with pytest.raises(SettingsError, match="not valid TOML"):

@@ -263,6 +263,60 @@ def _type_name(t: int) -> str:
         return str(t)
 
 
+@main.command("coverage-report")
+@click.argument("inputs", nargs=-1, required=True)
+@click.option("-o", "--output", required=True, help="Directory for coverage.json, coverage.md, coverage.png.")
+@click.option("--candidates", default="0.5,1,1.5,2,3,4", show_default=True, help="Candidate pixels per metre.")
+@click.option("--base-ppm", type=float, default=1.0, show_default=True, help="Base of the velocity rule (base / gamma).")
+@click.option("--grid", default="256", show_default=True, help="Grid size N or HxW.")
+@click.option("--anchor", "anchors", multiple=True,
+              help="Anchor pixel ROW,COL to compare (repeatable; default H/2,W/4 and the centre).")
+@click.option("--horizons", default="all", show_default=True, help="Horizons in seconds, or 'all' (the 80 steps).")
+@click.option("--threshold", type=float, default=0.999, show_default=True, help="Coverage a recommended scale must reach.")
+@click.option("--object-types", default="vehicle,pedestrian,cyclist", show_default=True)
+@click.option("--sigma-px", type=float, default=2.0, show_default=True, help="Gaussian sigma of the oracle's heatmaps.")
+@click.option("--oracle-samples", type=int, default=64, show_default=True,
+              help="Targets per unit of work scored by the oracle (0 = no oracle).")
+@click.option("--workers", type=int, help="Local Dask worker processes (default: all cores).")
+@click.option("--scheduler", help="Address of an existing dask.distributed scheduler.")
+@click.option("--limit", type=int, help="Only the first N records.")
+@click.option("-q", "--quiet", is_flag=True)
+@_errors_to_exit
+def coverage_report(inputs, output, candidates, base_ppm, grid, anchors, horizons, threshold, object_types,
+                    sigma_px, oracle_samples, workers, scheduler, limit, quiet):
+    """Share of ground-truth positions inside the grid per scale, horizon and object type
+    (raw TFRecords or a converted store), the recommended px/m per horizon, and the oracle
+    miss-rate floor. Its coverage.json is a table for `convert --time-scales`."""
+    from .coverage import CoverageSpec  # noqa: PLC0415
+    from .coverage_report import coverage_report as run  # noqa: PLC0415
+    from .errors import SettingsError  # noqa: PLC0415
+    from .progress import ProgressLine  # noqa: PLC0415
+    from .specs import parse_horizons  # noqa: PLC0415
+
+    h, w = _grid_size(grid)
+    names = {"vehicle": 1, "pedestrian": 2, "cyclist": 3}
+    try:
+        types = tuple(names[t.strip().lower()] for t in object_types.split(","))
+        cands = tuple(float(c) for c in candidates.split(","))
+    except (KeyError, ValueError):
+        raise SettingsError(f"--object-types {object_types!r} / --candidates {candidates!r}: "
+                            "expected names from vehicle, pedestrian, cyclist and numbers") from None
+    steps = tuple(round(x * 10) for x in parse_horizons(horizons))
+    spec = CoverageSpec(h, w, cands, base_ppm, tuple(_anchor(a) for a in anchors), steps, threshold, types,
+                        sigma_px, oracle_samples)
+    line = ProgressLine("coverage", "units", enabled=not quiet)
+    doc = run(inputs, output, spec, workers or os.cpu_count() or 1, scheduler, limit,
+              lambda d, t, n: line.update(d, t, n, "targets"))
+    line.close()
+    rec = doc["recommended"]
+    picks = [(hh, p) for hh, p in rec["time_table"] if abs(hh - round(hh)) < 1e-9]
+    click.echo(f"{doc['input']['targets']} targets from {doc['input']['scenarios']} scenarios; recommended px/m "
+               f"(>= {100 * rec['threshold']:g} % inside, anchor {rec['anchor']}): "
+               + ", ".join(f"{hh:g}s->{'none' if p is None else f'{p:g}'}" for hh, p in picks))
+    for name in ("coverage.json", "coverage.md", "coverage.png"):
+        click.echo(os.path.join(output, name))
+
+
 @main.command()
 @click.option("-o", "--output", required=True, help="Directory to write TFRecords into.")
 @click.option("--scenarios", type=int, default=32, show_default=True)

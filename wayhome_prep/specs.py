@@ -289,11 +289,13 @@ def load_time_table(value: str) -> tuple[tuple[float, float], ...]:
         if not table:
             raise SettingsError(f"--time-scales {value}: no recommended time_table in it "
                                 "(is it a `wayhome-prep coverage-report` coverage.json?)")
-        missing = [h for h, p in table if p is None]
-        if missing:
-            raise SettingsError(f"--time-scales {value}: no candidate px/m met the threshold at "
-                                f"{', '.join(f'{h:g}' for h in missing)} s; add smaller candidates")
-        return _table(table)
+        # horizons without a recommendation (no data, or no candidate met the threshold) are
+        # left out: a build that needs one fails naming the horizon
+        usable = [(h, p) for h, p in table if p is not None]
+        if not usable:
+            raise SettingsError(f"--time-scales {value}: no candidate px/m met the threshold at any "
+                                "horizon; add smaller candidates to the report")
+        return _table(usable)
     pairs = []
     for item in value.split(","):
         try:
