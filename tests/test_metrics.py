@@ -310,3 +310,9 @@ def test_evaluate_shape_and_horizon_errors():
         evaluate(pred, gt, heading, valid, speed, types[:3])
     with pytest.raises(ValueError, match="horizon_s"):
         evaluate(pred, gt, heading, valid, speed, types, horizons_s=(3, 5, 7))
+
+
+def test_evaluate_rejects_duplicate_horizons():
+    pred, gt, heading, valid, speed, types = _toy()
+    with pytest.raises(ValueError, match="distinct"):
+        evaluate(pred, gt, heading, valid, speed, types, horizons_s=(3, 3, 8))

@@ -149,8 +149,9 @@ def test_decoding_own_heatmaps_lands_on_the_ground_truth(tmp_path, scenario_file
             if not s["target_in_grid"][h]:
                 continue
             ppm = float(s["ppm"][cfg["horizon_topview"][h]])
+            assert np.all(np.abs(rc[h, 0] - s["target_px"][h]) <= 0.5 + 1e-4), (i, h)  # half a pixel per axis
             world = pixels_to_world(rc[h, 0], ppm, anchor, s["origin_world"], s["heading_world"])
             err = np.hypot(*(world - states[step, :2]))
-            assert err <= 0.5 / ppm * np.sqrt(2) + 1e-6, (i, h, err)
+            assert err <= 0.5 / ppm * np.sqrt(2) + 1e-3, (i, h, err)
             checked += 1
     assert checked >= 25

@@ -2,11 +2,14 @@
 
 The sampling algorithm of HOME (Gilles et al. 2021) as used by WayHome, batched:
 
-1. kernel sums: for every pixel, the heatmap mass in the kr x kc window around it (rows =
+1. kernel sums: for every pixel, the heatmap mass in the kr x kc window centred on it (rows =
    lateral size kr, cols = longitudinal size kc, the store's ``kernel_px``): rows
-   r - (kr-1)//2 ... r + kr//2, cols c - (kc-1)//2 ... c + kc//2, clipped at the grid border;
-2. greedy picks: the admissible pixel with the largest kernel sum (ties -> lowest flat index)
-   is the next point, its kernel sum its confidence;
+   r - kr//2 ... r + kr//2, cols c - kc//2 ... c + kc//2, clipped at the grid border (an even
+   size is widened by one pixel so that the window is centred);
+2. greedy picks: the admissible pixel with the largest kernel sum is the next point, its
+   kernel sum its confidence; ties go to the larger heatmap value at the pixel, then to the
+   lowest flat index (a blob narrower than the kernel gives a plateau of equal sums, and
+   "lowest index" alone would pick its top-left corner instead of its peak);
 3. suppression: the heatmap is set to 0 in that pixel's window and every pixel of the window
    becomes inadmissible, so no two picks lie within one kernel window of each other and later
    confidences do not count mass twice; back to 2 until n points are picked.
@@ -58,7 +61,9 @@ def _batch(heatmap, kernel_px) -> tuple[np.ndarray, np.ndarray, tuple]:
     if not np.isfinite(hm).all():
         raise ValueError("heatmap contains nan or inf")
     k = np.maximum(np.broadcast_to(k, batch + (2,)).reshape(-1, 2).astype(np.int64), 1)
-    return hm, k, batch
+    # centred windows: an even size k covers k // 2 pixels on both sides (k + 1 wide), so a
+    # symmetric blob's window sum peaks on its own pixel, not half a pixel off
+    return hm, k | 1, batch
 
 
 def _extents(k: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -103,7 +108,8 @@ def kernel_sum(heatmap, kernel_px) -> np.ndarray:
 
     heatmap: [..., H, W] real. kernel_px: int [..., 2] = (rows kr, cols kc) per heatmap,
     broadcasting against the heatmap batch; 0 counts as 1. The window of pixel (r, c) is rows
-    r - (kr-1)//2 ... r + kr//2 and cols c - (kc-1)//2 ... c + kc//2, clipped at the border.
+    r - kr//2 ... r + kr//2 and cols c - kc//2 ... c + kc//2 (centred: an even size is widened
+    by one), clipped at the border.
     O(H * W) per heatmap whatever the kernel, vectorised over the batch.
     """
     hm, k, batch = _batch(heatmap, kernel_px)
@@ -162,16 +168,30 @@ class _Greedy:
         self.patch = (min(3 * int(self.k_max[0]) - 2, self.h), min(3 * int(self.k_max[1]) - 2, self.w))
         self.work = np.zeros((b, self.h + self.patch[0], self.w + self.patch[1]))
         self.work[:, : self.h, : self.w] = hm
+        self.value = hm.reshape(b, -1)          # tie-break key, see ``best``
+        self.nonneg = self.value.min(axis=1) >= 0
         zero = np.zeros(b, np.int64)
         grid = self.work[:, : self.h, : self.w]
         self.sums = _box_sums(grid, zero, zero, self.ext, (self.h, self.w))
         self.banned = np.zeros(hm.shape, bool)
 
     def best(self) -> tuple[np.ndarray, np.ndarray]:
-        """Flat index [B] of the largest admissible kernel sum (lowest on ties) and the sum."""
+        """Flat index [B] of the largest admissible kernel sum, and that sum.
+
+        Ties go to the larger heatmap value, then to the lowest flat index: a blob narrower
+        than the kernel gives equal sums over a plateau of pixels, and its peak is the pick.
+        Admissible pixels were never suppressed, so the original values serve.
+        """
         flat = self.sums.reshape(len(self.sums), -1)
         idx = flat.argmax(axis=1)
-        return idx, flat[np.arange(len(flat)), idx]
+        top = flat[np.arange(len(flat)), idx]
+        tied = flat == top[:, None]
+        # No key to break: every pixel banned, or a zero sum of a non-negative map (zero values).
+        open_ = (top > -np.inf) & ~((top == 0) & self.nonneg)
+        many = np.flatnonzero(open_ & (np.count_nonzero(tied, axis=1) > 1))
+        if many.size:
+            idx[many] = np.where(tied[many], self.value[many], -np.inf).argmax(axis=1)
+        return idx, top
 
     def suppress(self, r: np.ndarray, c: np.ndarray) -> None:
         """Zero the heatmap in the window of pick (r, c) [B] and ban the window's pixels."""
@@ -214,7 +234,8 @@ def sample_heatmap(heatmap, kernel_px, n: int = MAX_PREDICTIONS) -> tuple[np.nda
     ``confidence`` float64 [..., n], each pick's kernel sum at the time it was picked.
 
     Picks come in decreasing order of confidence, never inside an earlier pick's window (see
-    the module docstring); ties go to the lowest flat index. Sums are taken in fixed point
+    the module docstring). Equal kernel sums go to the larger heatmap value at the pixel,
+    then to the lowest flat index. Sums are taken in fixed point
     (each pixel rounded to 2**-53 of the heatmap's total mass), so they are exact: equal
     masses are true ties, and a result does not depend on the rest of the batch.
     When every pixel has become inadmissible before n picks, the remaining picks repeat the

@@ -21,7 +21,7 @@ def wrap_angle(a):
 def agent_from_world(xy_world: np.ndarray, origin_world: np.ndarray, heading_world: float) -> np.ndarray:
     """World points [..., 2] -> agent frame [..., 2] (float64)."""
     c, s = np.cos(heading_world), np.sin(heading_world)
-    d = np.asarray(xy_world, np.float64) - origin_world
+    d = np.asarray(xy_world, np.float64) - np.asarray(origin_world, np.float64)
     x = d[..., 0] * c + d[..., 1] * s
     y = -d[..., 0] * s + d[..., 1] * c
     return np.stack([x, y], axis=-1)
@@ -31,8 +31,9 @@ def world_from_agent(xy_agent: np.ndarray, origin_world: np.ndarray, heading_wor
     """Agent-frame points [..., 2] -> world [..., 2] (float64)."""
     c, s = np.cos(heading_world), np.sin(heading_world)
     p = np.asarray(xy_agent, np.float64)
-    x = p[..., 0] * c - p[..., 1] * s + origin_world[0]
-    y = p[..., 0] * s + p[..., 1] * c + origin_world[1]
+    o = np.asarray(origin_world, np.float64)
+    x = p[..., 0] * c - p[..., 1] * s + o[..., 0]
+    y = p[..., 0] * s + p[..., 1] * c + o[..., 1]
     return np.stack([x, y], axis=-1)
 
 

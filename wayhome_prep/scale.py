@@ -9,21 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from .metrics import speed_scale
 from .specs import BuildSpec
-from .womd import (
-    SPEED_SCALE_HIGH_MPS,
-    SPEED_SCALE_LOW_MPS,
-    SPEED_SCALE_LOWER,
-    SPEED_SCALE_UPPER,
-)
 
-
-def speed_scale(speed) -> np.ndarray:
-    """Waymo's miss-rate speed scale gamma(v) (metrics/motion_metrics_utils.cc):
-    0.5 below 1.4 m/s, 1.0 above 11 m/s, linear between."""
-    v = np.asarray(speed, np.float64)
-    frac = (v - SPEED_SCALE_LOW_MPS) / (SPEED_SCALE_HIGH_MPS - SPEED_SCALE_LOW_MPS)
-    return SPEED_SCALE_LOWER + (SPEED_SCALE_UPPER - SPEED_SCALE_LOWER) * np.clip(frac, 0.0, 1.0)
+__all__ = ["speed_scale", "topview_scales"]
 
 
 def topview_scales(spec: BuildSpec, speed: float) -> np.ndarray:
