@@ -191,7 +191,8 @@ def test_bad_input_fail_policy(broken_inputs, tmp_path):
     with pytest.raises(RecordError, match=r"2-corrupt\.tfrecord, record 1: data CRC32C mismatch"):
         convert([str(broken_inputs)], str(store), BuildSpec(), ConvertOptions(records_per_part=1))
     # consistent: what completed is valid and readable; nothing half-written is visible
-    ds = open_store(str(store), allow_incomplete=True)
+    with pytest.warns(UserWarning, match="serving the complete parts only"):
+        ds = open_store(str(store), allow_incomplete=True)
     assert len(ds) > 0
     problems = validate_store(str(store))
     assert problems and all("planned but not complete" in p for p in problems)
