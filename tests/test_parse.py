@@ -100,6 +100,7 @@ def test_fast_equals_reference_on_real_record(scenario_file):
     fast = parse_fast(data, "x", 0)
     ref = parse_reference(data, "x", 0)
     assert scenario_diff(fast, ref) == []
+    fast.validate(strict=True)
 
 
 # -------------------------------------------------------------------- round trips
@@ -114,6 +115,7 @@ def test_builder_round_trip(fmt, fast):
     data = encode_scenario(scn) if fmt == "scenario" else encode_example(scn)
     assert detect_format(data) == fmt
     got = parse_record(data, fmt, "mem", 3, fast=fast)
+    got.validate(strict=True)  # canonical form: invalid states all zero
     assert scenario_diff(scn, got) == []
     assert got.record_index == 3 and got.source == "mem"
 
@@ -211,7 +213,10 @@ def test_fast_decoder_equals_reference(data):
         with pytest.raises(type(e)):
             parse_fast(data)
         return
-    assert scenario_diff(parse_fast(data), ref) == []
+    fast = parse_fast(data)
+    assert scenario_diff(fast, ref) == []
+    if np.all(np.isfinite(ref.states)):
+        assert not np.any(fast.states[~fast.valid])  # canonical: invalid states are zero
 
 
 @settings(max_examples=25, deadline=None)

@@ -239,6 +239,8 @@ def validate(store, quick):
 @_errors_to_exit
 def render(store, index, output, picks):
     """A picture of one sample: road channels, agent history, heatmaps, ground truth."""
+    import numpy as np  # noqa: PLC0415
+
     from .decode import sample_heatmap  # noqa: PLC0415
     from .reader import open_store  # noqa: PLC0415
     from .render import render_sample  # noqa: PLC0415
@@ -246,7 +248,10 @@ def render(store, index, output, picks):
     ds = open_store(store)
     s = ds[index]
     cfg = ds.config
-    pts = sample_heatmap(s["heatmap"].astype("float32"), s["kernel_px"])[0] if picks else None
+    pts = None
+    if picks:
+        rc, conf = sample_heatmap(s["heatmap"].astype("float32"), s["kernel_px"])
+        pts = np.where((conf > 0)[..., None], rc, np.nan)  # zero-confidence picks are no points
     title = (f"sample {index}: scenario {s['scenario_id'].decode()} track {int(s['track_id'])} "
              f"({_type_name(int(s['object_type']))}), {float(s['speed']):.1f} m/s")
     render_sample(s, cfg["horizons_s"], cfg["horizon_topview"], tuple(cfg["grid"]["anchor_rc"]), output,

@@ -67,9 +67,9 @@ def render_sample(sample: dict, horizons_s: Sequence[float], horizon_topview: Se
             _overlay(ax, heat[t], colour)
             if sample["target_valid"][t]:
                 r, c = sample["target_px"][t]
-                ax.plot(c, r, "x", color=colour, ms=9, mew=2.2, label=f"{horizons_s[t]:g} s")
+                ax.plot(c, r, "+", color=colour, ms=14, mew=1.2, label=f"{horizons_s[t]:g} s ground truth")
             if picks is not None:
-                ax.plot(picks[t, :, 1], picks[t, :, 0], "o", mfc="none", color=colour, ms=7)
+                ax.plot(picks[t, :, 1], picks[t, :, 0], "o", mfc="none", color=colour, ms=9, mew=1.2)
         ok = future[:, 5] > 0
         rc = pixel_from_agent(future[ok, :2], ppm[s], anchor_rc)
         ax.plot(rc[:, 1], rc[:, 0], ":", color=(0.85, 0.05, 0.05), lw=1.2)
@@ -93,7 +93,7 @@ def _overlay(ax, heat: np.ndarray, colour) -> None:
         return
     rgba = np.zeros(heat.shape + (4,))
     rgba[..., :3] = colour
-    rgba[..., 3] = 0.85 * heat / heat.max()
+    rgba[..., 3] = np.sqrt(heat / heat.max())  # sqrt: the tails stay visible
     ax.imshow(rgba, interpolation="nearest")
 
 

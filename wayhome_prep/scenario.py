@@ -174,8 +174,10 @@ class Scenario:
         """bool [N, 91]."""
         return self.states[:, :, VALID] > 0
 
-    def validate(self) -> "Scenario":
-        """Check every shape, dtype and index; raise ScenarioError naming the field."""
+    def validate(self, strict: bool = False) -> "Scenario":
+        """Check every shape, dtype and index; raise ScenarioError naming the field.
+        ``strict`` also checks the parsers' canonical form (invalid states all zero), which
+        every parser guarantees by construction (tests run it)."""
         if not isinstance(self.scenario_id, str):
             raise ScenarioError(f"scenario_id: expected str, got {type(self.scenario_id).__name__}")
         n = self.track_ids.shape[0] if isinstance(self.track_ids, np.ndarray) else None
@@ -201,9 +203,9 @@ class Scenario:
         v = self.states[:, :, VALID]
         if not np.all((v == 0) | (v == 1)):
             raise ScenarioError("states[..., valid]: values other than 0 and 1")
-        if not np.all(np.isfinite(self.states)):
+        if not np.isfinite(self.states).all():
             raise ScenarioError("states: non-finite values")
-        if np.any(self.states[v == 0] != 0):
+        if strict and np.any(self.states[v == 0] != 0):
             raise ScenarioError("states: invalid states must be all zeros (canonical form)")
         self.roadmap.validate()
         self.lights.validate()

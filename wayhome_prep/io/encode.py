@@ -135,8 +135,19 @@ def _map_point(p) -> bytes:
     return field_double(1, float(p[0])) + field_double(2, float(p[1])) + field_double(3, float(p[2]))
 
 
+_POINT = np.dtype({"names": ["tag", "len", "tx", "x", "ty", "y", "tz", "z"],
+                   "formats": ["u1", "u1", "u1", "<f8", "u1", "<f8", "u1", "<f8"],
+                   "offsets": [0, 1, 2, 3, 11, 12, 20, 21], "itemsize": 29})
+
+
 def _points(fn: int, pts: np.ndarray) -> bytes:
-    return b"".join(field_bytes(fn, _map_point(p)) for p in pts)
+    """Repeated MapPoint field ``fn``: fixed 29-byte records, written in one numpy pass."""
+    rec = np.zeros(len(pts), _POINT)
+    rec["tag"], rec["len"] = fn << 3 | 2, 27
+    rec["tx"], rec["ty"], rec["tz"] = 0x09, 0x11, 0x19
+    if len(pts):
+        rec["x"], rec["y"], rec["z"] = pts[:, 0], pts[:, 1], pts[:, 2]
+    return rec.tobytes()
 
 
 def _map_feature(fid: int, kind: int, subtype: int, pts: np.ndarray) -> bytes:

@@ -266,26 +266,44 @@ def _records_at(buf: bytes, pos: np.ndarray, size: int) -> np.ndarray:
     return every[pos]
 
 
-def _fill_block(recs: np.ndarray, values, nf: int, ni: int):
-    """Decode one layout's value columns from records ``recs`` (void [M]) into fresh
-    float64 [M, nf] and int64 [M, ni] blocks (defaults 0; entries in field order, so the
-    last one wins). Fixed-width values are read through one structured view."""
+def _strided(recs: np.ndarray, dtype: str, offset: int, count: int, step: int) -> np.ndarray:
+    """[M, count] view of the values at ``offset``, ``offset + step``, ... of each record."""
+    return np.ndarray((recs.shape[0], count), dtype=dtype, buffer=recs, offset=offset,
+                      strides=(recs.dtype.itemsize, step))
+
+
+def _value_runs(values):
+    """Group consecutive fixed-width values of one kind, in consecutive columns at a constant
+    byte spacing: each run is copied through one 2-D strided view (measured 2x faster than a
+    field-by-field structured view)."""
+    runs: list[list] = []
+    for v in values:
+        cur = runs[-1] if runs else None
+        if (cur and v[0] in _NUMPY and cur[0][0] == v[0] and v[1] == cur[-1][1] + 1
+                and (len(cur) == 1 and v[2] > cur[0][2] or len(cur) > 1 and v[2] - cur[-1][2] == cur[1][2] - cur[0][2])):
+            cur.append(v)
+        else:
+            runs.append([v])
+    return runs
+
+
+def _fill_block(recs: np.ndarray, values, nf: int, ni: int, fblock=None):
+    """Decode one layout's value columns from records ``recs`` (void [M], contiguous) into
+    fresh float64 [M, nf] (or the zeroed ``fblock`` given) and int64 [M, ni] blocks (defaults
+    0; entries in field order, so the last one wins)."""
     m = recs.shape[0]
     size = recs.dtype.itemsize
-    fblock = np.zeros((m, nf), np.float64)
+    if fblock is None:
+        fblock = np.zeros((m, nf), np.float64)
     iblock = np.zeros((m, ni), np.int64)
-    fixed = [(j, v) for j, v in enumerate(values) if v[0] in _NUMPY]
-    if fixed:
-        dt = np.dtype({"names": [f"v{j}" for j, _ in fixed],
-                       "formats": [_NUMPY[v[0]] for _, v in fixed],
-                       "offsets": [v[2] for _, v in fixed],
-                       "itemsize": size})
-        view = recs.view(dt)
-        for j, (_, col, _, _) in fixed:
-            fblock[:, col] = view[f"v{j}"]
+    if m == 0:
+        return fblock, iblock
     rows = None
-    for kind, col, off, nbytes in values:
+    for run in _value_runs(values):
+        kind, col, off, nbytes = run[0]
         if kind in _NUMPY:
+            step = run[1][2] - off if len(run) > 1 else nbytes
+            fblock[:, col : col + len(run)] = _strided(recs, _NUMPY[kind], off, len(run), step)
             continue
         if rows is None:
             rows = recs.view(np.uint8).reshape(m, size)
@@ -301,7 +319,8 @@ def _fill_block(recs: np.ndarray, values, nf: int, ni: int):
 
 
 def _layout_ok(rows: np.ndarray, eq_off, eq_val, cont, fin) -> np.ndarray:
-    """bool [M]: which byte rows [M, size] have the layout's fixed bytes."""
+    """bool [M]: which byte rows [M, size] have the layout's fixed bytes (one gather of the
+    checked columns; measured faster than strided slices)."""
     ok = (rows[:, eq_off] == np.array(eq_val, np.uint8)).all(axis=1)
     if cont:
         ok &= (rows[:, cont] >= 0x80).all(axis=1)
@@ -312,15 +331,19 @@ def _layout_ok(rows: np.ndarray, eq_off, eq_val, cont, fin) -> np.ndarray:
 
 def _decode_records(buf: bytes, arr: np.ndarray, rec: np.ndarray, spec: dict,
                     fout: np.ndarray, iout: np.ndarray | None = None,
-                    zero_unless: int | None = None) -> None:
+                    zero_unless: int | None = None, out_rows: np.ndarray | None = None) -> None:
     """Decode sub-records ``tag | len (1 byte) | payload`` at positions ``rec`` into the rows
-    of ``fout`` [len(rec), nf] (floats) and ``iout`` [len(rec), ni] (ints), upb semantics.
+    of ``fout`` [len(rec), nf] (floats) and ``iout`` [len(rec), ni] (ints), upb semantics
+    (``out_rows``: the rows of ``fout`` / ``iout`` that receive record k, default k).
 
     zero_unless: a float column (the ``valid`` flag); records where it decodes to 0 are left
-    all zero, since the scenario zeroes invalid states anyway (their layout is still checked).
+    as they are (zero), since the scenario zeroes invalid states anyway (their layout is
+    still checked).
     """
     if rec.size == 0:
         return
+    if out_rows is None:
+        out_rows = np.arange(rec.size)
     ni = 0 if iout is None else iout.shape[1]
     lengths = arr[rec + 1]
     for length in np.flatnonzero(np.bincount(lengths)).tolist():
@@ -344,7 +367,7 @@ def _decode_records(buf: bytes, arr: np.ndarray, rec: np.ndarray, spec: dict,
                 all_used = bool(use.all())
                 fblock, iblock = _fill_block(recs if all_used else recs[use], values,
                                              fout.shape[1], ni)
-                sel = group if all_used else group[use]
+                sel = out_rows[group if all_used else group[use]]
                 fout[sel] = fblock
                 if ni:
                     iout[sel] = iblock
@@ -360,6 +383,35 @@ def _nonzero_flag(rows: np.ndarray, values, col: int) -> np.ndarray:
         if c == col:
             flag = _varint_values(rows, off, nbytes) != 0
     return flag
+
+
+def _decode_states(buf: bytes, arr: np.ndarray, rec: np.ndarray, out: np.ndarray) -> None:
+    """ObjectState records at ``rec`` into the zeroed ``out`` [M, 10]; invalid states stay 0.
+
+    One pass decodes every record with the layout of the most common record length (the
+    full, valid state) straight into ``out``; rows that do not have that layout are zeroed
+    and decoded by ``_decode_records`` (invalid states: only their layout is checked)."""
+    if rec.size == 0:
+        return
+    lengths = arr[rec + 1]
+    main = int(np.argmax(np.bincount(lengths)))
+    size = main + 2
+    fits = rec + size <= arr.size
+    cand = np.flatnonzero((lengths == main) & fits)
+    if cand.size == 0:
+        _decode_records(buf, arr, rec, _OBJECT_STATE, out, zero_unless=VALID_COL)
+        return
+    recs = _records_at(buf, np.where(fits, rec, 0), size)
+    first = int(rec[cand[0]])
+    eq_off, eq_val, cont, fin, values = _layout(buf, first + 2, first + size, _OBJECT_STATE, first)
+    rows = recs.view(np.uint8).reshape(-1, size)
+    ok = fits & (lengths == main) & _layout_ok(rows, eq_off + [0], eq_val + [buf[first]], cont, fin)
+    with np.errstate(invalid="ignore", over="ignore"):  # rows of other layouts hold garbage
+        _fill_block(recs, values, out.shape[1], 0, fblock=out)
+    out[~(ok & _nonzero_flag(rows, values, VALID_COL))] = 0.0
+    rest = np.flatnonzero(~ok)
+    if rest.size:  # other layouts (mostly invalid states: only checked, left zero)
+        _decode_records(buf, arr, rec[rest], _OBJECT_STATE, out, zero_unless=VALID_COL, out_rows=rest)
 
 
 # ------------------------------------------------------------ vectorised headers
@@ -445,15 +497,19 @@ def _tracks(buf, arr, spans):
                 fast[i] = False  # more states: the generic path counts and decodes them
                 break
             _track_scalar(fn, wt, v, i, ids, types)
-    flat = np.zeros((int(fast.sum()) * NUM_STEPS, 10), np.float64)
-    _decode_records(buf, arr, rec[:, fast].T.ravel(), _OBJECT_STATE, flat, zero_unless=VALID_COL)
-    states[fast] = flat.reshape(-1, NUM_STEPS, 10)
+    if fast.all():  # decode straight into the states (track-major record order)
+        _decode_states(buf, arr, rec.T.ravel(), states.reshape(-1, 10))
+    else:
+        flat = np.zeros((int(fast.sum()) * NUM_STEPS, 10), np.float64)
+        _decode_states(buf, arr, rec[:, fast].T.ravel(), flat)
+        states[fast] = flat.reshape(-1, NUM_STEPS, 10)
     counts = [NUM_STEPS] * n
-    for i in np.flatnonzero(~fast):  # irregular tracks: generic path
+    for i in np.flatnonzero(~fast):  # irregular tracks: generic path, made canonical here
         ids[i], types[i], rows = _track_py(buf, *spans[i])
         counts[i] = len(rows)
         if rows:
             states[i, : min(len(rows), NUM_STEPS)] = rows[:NUM_STEPS]
+            canonical_states(states[i : i + 1])
     return ids, types, states, counts
 
 
@@ -760,7 +816,7 @@ def _parse(buf: bytes, source: str, record_index: int, tracks_only: bool = False
         scenario_id=sid,
         track_ids=ids,
         object_types=types,
-        states=canonical_states(states),
+        states=states,  # canonical already: invalid states are zero-filled as decoded
         predict_indices=np.array(pidx, np.int32),
         predict_difficulty=np.array(pdiff, np.int8),
         sdc_index=sdc,
