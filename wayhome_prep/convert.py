@@ -14,9 +14,9 @@ from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-from .errors import RecordError, StoreError
+from .errors import InputError, RecordError, StoreError
 from .execute import execute
-from .io.tfrecord import expand_inputs, is_url, iter_records, scan_records
+from .io.tfrecord import expand_inputs, file_size, is_url, iter_records, scan_records
 from .parse import FORMATS, detect_format
 from .part import ON_ERROR, Job, run_part
 from .plan import Unit, plan_units
@@ -101,6 +101,23 @@ def _file_format(path: str, tries: int = 8) -> str | None:
     return None
 
 
+def _unit_bytes(u: Unit) -> float:
+    """Estimated input bytes of a unit (its share of the file), for scheduling."""
+    try:
+        size = file_size(u.path)
+    except (OSError, InputError):
+        return 0.0
+    if u.stop is None:
+        return float(size)
+    n = max(_record_count(u.path), 1)
+    return size * (u.stop - u.start) / n
+
+
+@functools.lru_cache(maxsize=4096)
+def _record_count(path: str) -> int:
+    return scan_records(path)[0] if not is_url(path) else 1
+
+
 def prepare_store(url: str, spec: BuildSpec, opts: ConvertOptions, paths: list[str],
                   units: list[Unit]) -> tuple[StoreFS, dict]:
     """Create, overwrite or reopen the store; returns (fs, complete parts by id)."""
@@ -170,6 +187,8 @@ def convert(inputs: Sequence[str], store_url: str, spec: BuildSpec, opts: Conver
     paths, units, _notes = plan_inputs(inputs, opts)
     fs, done = prepare_store(store_url, spec, opts, paths, units)
     todo = [u for u in units if u.part_id not in done]
+    if opts.workers > 1 or opts.scheduler:  # biggest first, so the workers finish together
+        todo.sort(key=_unit_bytes, reverse=True)
     prog = Progress(parts_total=len(units), parts_done=len(done), parts_resumed=len(done))
     prog.samples = prog.resumed_samples = sum(int(a["num_samples"]) for a in done.values())
     job = Job(store_url, spec, opts.shard_size, opts.on_error, opts.fast_parse)

@@ -113,7 +113,7 @@ def run_part(unit: Unit, job: Job) -> tuple[dict, dict]:
                 tally.fail(e)
                 continue
             tally.scenarios += 1
-            samples = ScenarioSamples(scn, job.spec)
+            samples = ScenarioSamples(scn, job.spec, reuse_buffers=True)  # the writer copies
             tally.tracks_to_predict += int(scn.predict_indices.size)
             tally.skipped.update(samples.skipped)
             for k in range(len(samples)):

@@ -80,9 +80,12 @@ class SceneRaster:
             return
         px = np.rint(cv2.transform(self.box_rel, affine)).astype(np.int32).reshape(n, NUM_HISTORY, 4, 2)
         h, w = out.shape[1:]
-        centre = px.mean(axis=2) / ONE
-        near = self.box_valid & (centre[..., 0] > -w) & (centre[..., 0] < 2 * w) \
-            & (centre[..., 1] > -h) & (centre[..., 1] < 2 * h)
+        # cull boxes far outside the grid (cv2 would clip them anyway): the centre is the
+        # midpoint of opposite corners; the margin covers a 12 m box at 8 px/m
+        centre2 = px[:, :, 0] + px[:, :, 2]  # twice the centre, fixed point
+        m = 2 * ONE * 96
+        near = self.box_valid & (centre2[..., 0] > -m) & (centre2[..., 0] < 2 * ONE * w + m) \
+            & (centre2[..., 1] > -m) & (centre2[..., 1] < 2 * ONE * h + m)
         others = near.copy()
         others[target] = False
         for t in range(NUM_HISTORY):

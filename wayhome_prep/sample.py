@@ -39,9 +39,14 @@ def decode_scenario_id(codes: np.ndarray) -> str:
 class ScenarioSamples:
     """Builds the samples of one scenario; the per-scenario work is done once."""
 
-    def __init__(self, scn: Scenario, spec: BuildSpec):
+    def __init__(self, scn: Scenario, spec: BuildSpec, reuse_buffers: bool = False):
+        """reuse_buffers: the big arrays (top views, heatmaps) of ``build`` are reused by the
+        next call, which saves allocating and page-faulting ~2 MB per sample; for callers
+        that consume each sample before building the next (the store writer)."""
         self.scn = scn
         self.spec = spec
+        self.reuse = reuse_buffers
+        self._buffers: dict[str, np.ndarray] = {}
         self.selection = select_targets(scn, spec.select)
         cur = scn.states[self.selection.track_indices, CURRENT_STEP][:, [X, Y]]
         ref = np.round(cur.mean(axis=0)) if cur.size else np.zeros(2)
@@ -68,13 +73,14 @@ class ScenarioSamples:
         gamma = float(speed_scale(speed))
         ppm = topview_scales(spec, speed)
         g = spec.grid
-        topview = np.empty((ppm.size, NUM_CHANNELS, g.height, g.width), np.uint8)
+        topview = self._buffer("topview", (ppm.size, NUM_CHANNELS, g.height, g.width), np.uint8)
         for s, p in enumerate(ppm):
             affine = pixel_affine(frame.origin_world, frame.heading_world, p, g.anchor, self.raster.ref_world)
             self.raster.render(topview[s], affine, track, spec.raster.antialias)
         agents, agent_ids = agent_features(scn.states, scn.object_types, scn.track_ids, track, frame)
         future = ground_truth(scn.states, track, frame)
-        tg = heatmap_targets(future, spec, ppm, gamma)
+        heat = self._buffer("heatmap", (len(spec.horizons), g.height, g.width), np.float16)
+        tg = heatmap_targets(future, spec, ppm, gamma, out=heat)
         return {
             "topview": topview,
             "ppm": ppm.astype(np.float32),
@@ -98,6 +104,15 @@ class ScenarioSamples:
             "is_predict": np.bool_(sel.is_predict[k]),
             "source_record": np.int32(scn.record_index),
         }
+
+
+    def _buffer(self, name: str, shape: tuple, dtype) -> np.ndarray:
+        buf = self._buffers.get(name) if self.reuse else None
+        if buf is None or buf.shape != shape:
+            buf = np.empty(shape, dtype)
+            if self.reuse:
+                self._buffers[name] = buf
+        return buf
 
 
 def build_samples(scn: Scenario, spec: BuildSpec) -> tuple[list[dict[str, np.ndarray]], Counter]:

@@ -47,8 +47,9 @@ def kernel_sizes(spec: BuildSpec, ppm_per_horizon: np.ndarray, gamma: float) -> 
 
 
 def heatmap_targets(future: np.ndarray, spec: BuildSpec, ppm_per_topview: np.ndarray,
-                    gamma: float) -> Targets:
-    """future: float32 [80, 6] agent-frame ground truth (``features.ground_truth``)."""
+                    gamma: float, out: np.ndarray | None = None) -> Targets:
+    """future: float32 [80, 6] agent-frame ground truth (``features.ground_truth``); out: an
+    optional float16 [T, H, W] buffer for the heatmaps (overwritten)."""
     grid = spec.grid
     rows = np.array(spec.horizon_steps) - CURRENT_STEP - 1
     ppm = np.asarray(ppm_per_topview, np.float64)[list(spec.horizon_topview)]
@@ -57,7 +58,11 @@ def heatmap_targets(future: np.ndarray, spec: BuildSpec, ppm_per_topview: np.nda
     # float32 first: the stored target_px, the in-grid flag and the heatmap agree exactly
     rc = pixel_from_agent(gt[:, :2], ppm, grid.anchor).astype(np.float32).astype(np.float64)
     inside = valid & in_grid(rc, grid.height, grid.width)
-    heat = np.zeros((len(rows), grid.height, grid.width), np.float16)
+    if out is None:
+        heat = np.zeros((len(rows), grid.height, grid.width), np.float16)
+    else:
+        heat = out
+        heat.fill(0)
     for t in np.flatnonzero(inside):
         _draw_target(heat[t], rc[t], spec)
     return Targets(
