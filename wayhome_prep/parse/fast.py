@@ -183,17 +183,17 @@ def _decode_msg_py(buf: bytes, pos: int, end: int, spec: dict, out: list, base: 
 def _chain91(arr: np.ndarray, starts: np.ndarray, ends: np.ndarray, tag: int):
     """Positions [91, n] of 91 consecutive ``tag | len(1 byte) | payload`` records from
     each start, the position after them, and whether each chain is well formed."""
-    pos = starts.astype(np.int64).copy()
-    out = np.empty((NUM_STEPS, pos.size), np.int64)
-    limit = arr.size - 2
-    for k in range(NUM_STEPS):  # 3 numpy calls per step for all tracks at once
-        out[k] = pos
-        pos += arr[pos + 1]
-        pos += 2
-        np.minimum(pos, limit, out=pos)
-    ok = (arr[out] == tag).all(axis=0) & (arr[out + 1] < 0x80).all(axis=0)
-    ok &= (out < ends).all(axis=0) & (pos <= ends)
-    return out, pos, ok
+    length = arr[1:]  # the length byte follows the tag byte
+    out = np.empty((NUM_STEPS + 1, starts.size), np.int64)
+    out[0] = starts
+    for k in range(NUM_STEPS):  # 2 numpy calls per step for all tracks at once
+        np.add(out[k], length.take(out[k], mode="clip"), out=out[k + 1])
+        out[k + 1] += 2
+    rec, pos = out[:-1], out[-1]
+    safe = np.minimum(rec, arr.size - 2)
+    ok = (arr[safe] == tag).all(axis=0) & (arr[safe + 1] < 0x80).all(axis=0)
+    ok &= (rec < ends).all(axis=0) & (pos <= ends)
+    return rec, pos, ok
 
 
 def _chain_py(buf: bytes, pos: int, end: int, tag: int, out: list) -> int:
@@ -769,35 +769,66 @@ def parse_fast(data: bytes, source: str = "", record_index: int = -1,
         return parse_reference(data, source, record_index)
 
 
+def _top_level(buf: bytes):
+    """One tight pass over the Scenario's top-level fields: spans of the repeated messages
+    (tracks 2, dynamic states 7, map features 8, tracks to predict 11), the other LEN
+    fields, and the varints, each in order."""
+    spans: dict[int, list] = {2: [], 7: [], 8: [], 11: []}
+    other, varints = [], []
+    pos, end = 0, len(buf)
+    while pos < end:
+        tag = buf[pos]
+        if tag >= 0x80:
+            raise _Fallback("two-byte top-level tag")
+        pos += 1
+        wt = tag & 7
+        if wt == LEN:
+            n = buf[pos]
+            if n < 0x80:
+                pos += 1
+            else:
+                n, pos = read_varint(buf, pos)
+            lst = spans.get(tag >> 3)
+            if lst is not None:
+                lst.append((pos, pos + n))
+            else:
+                other.append((tag >> 3, pos, pos + n))
+            pos += n
+        elif wt == FIXED64:
+            pos += 8
+        elif wt == VARINT:
+            v, pos = read_varint(buf, pos)
+            varints.append((tag >> 3, v))
+        elif wt == FIXED32:
+            pos += 4
+        else:
+            raise _Fallback(f"wire type {wt}")
+    if pos != end:
+        raise WireError("the last top-level field runs past the end of the record")
+    return spans, other, varints
+
+
 def _parse(buf: bytes, source: str, record_index: int, tracks_only: bool = False) -> Scenario:
     arr = np.frombuffer(buf, np.uint8)
     sid, sdc, current = "", -1, None
     interest: list[int] = []
-    tracks, dyn, feats, preds = [], [], [], []
-    for fn, wt, s, e, v in _fields(buf, 0, len(buf)):
-        if wt == LEN:
-            if fn == 2:
-                tracks.append((s, e))
-            elif fn == 8:
-                feats.append((s, e))
-            elif fn == 7:
-                dyn.append((s, e))
-            elif fn == 11:
-                preds.append((s, e))
-            elif fn == 5:
-                sid = buf[s:e].decode("utf-8")
-            elif fn == 4:  # packed objects_of_interest
-                p = s
-                while p < e:
-                    x, p = read_varint(buf, p)
-                    interest.append(as_int32(x))
-        elif wt == VARINT:
-            if fn == 6:
-                sdc = as_int32(v)
-            elif fn == 10:
-                current = as_int32(v)
-            elif fn == 4:
-                interest.append(as_int32(v))
+    spans, other, varints = _top_level(buf)
+    tracks, dyn, feats, preds = spans[2], spans[7], spans[8], spans[11]
+    for fn, s, e in other:
+        if fn == 5:
+            sid = buf[s:e].decode("utf-8")
+        elif fn == 4:  # packed objects_of_interest
+            p = s
+            while p < e:
+                x, p = read_varint(buf, p)
+                interest.append(as_int32(x))
+    for fn, v in varints:
+        if fn == 6:
+            sdc = as_int32(v)
+        elif fn == 10:
+            current = as_int32(v)
+        elif fn == 4:
+            interest.append(as_int32(v))
     if current is not None:
         check_current_index(current)
     ids, types, states, counts = _tracks(buf, arr, tracks)
