@@ -45,7 +45,9 @@ def run_convert(inputs, store: Path, workers: int) -> dict:
     dt = time.perf_counter() - t
     info = inspect_store(str(store))
     return {"samples": summary["samples"], "seconds": dt, "samples_per_s": summary["samples"] / dt,
-            "bytes_per_sample": info["bytes_per_sample"], "bytes_on_disk": info["bytes_on_disk"],
+            "bytes_per_sample": info["bytes_on_disk"] / max(summary["samples"], 1),
+            "data_bytes_per_sample": info["bytes_per_sample"], "bytes_on_disk": info["bytes_on_disk"],
+            "bytes_per_array_per_sample": {k: v / max(summary["samples"], 1) for k, v in info["bytes_per_array"].items()},
             "peak_rss_mb": prog.peak_rss_mb}
 
 

@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pytest
 
 from tests.conftest import first_record, write_scenarios
 from wayhome_prep.builder import ScenarioBuilder

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from wayhome_prep.decode import kernel_sum, pixels_to_agent, pixels_to_world, sample_heatmap
-from wayhome_prep.geometry import agent_from_pixel, agent_from_world, pixel_from_agent, world_from_agent
+from wayhome_prep.geometry import agent_from_pixel, agent_from_world, world_from_agent
 
 ANCHOR = (128.0, 64.0)
 

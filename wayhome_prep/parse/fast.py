@@ -6,35 +6,46 @@ decode them in one pass. The result is identical, array for array, to the refere
 (``reference.py``; a hypothesis test proves it, including shuffled field orders, absent
 fields and unknown enum values).
 
-How:
-1. Walk the top-level fields and each track / map feature / signal-state header in Python.
-2. Follow the chain of repeated sub-records (states of every track, lane states of every
-   step) with numpy, one step for all parents at once.
-3. Group the sub-records by byte length; for each group derive the field layout from its
-   first record, check every record's tag bytes against it in one vectorised comparison,
-   and gather the values through a structured view. Records that do not match form the
-   next group, so any mix of field orders and presences decodes exactly.
+How (the generic machinery is in ``records.py``):
+1. One tight Python pass over the top-level fields; the headers of all tracks and map
+   features (ids, types, where the states / points begin) in vectorised passes.
+2. Follow the 91 states of every track with numpy, one step for all tracks at once; the
+   lane states of the signal steps with a tight Python loop.
+3. Decode every state with the layout of the most common record (the full, valid one)
+   through strided views, check each record's tag bytes against it, and decode the others
+   by their own layouts, so any mix of field orders and presences decodes exactly.
 4. Map points: the run of equal-layout point records of every feature is found in one
    vectorised pass; anything irregular (a point without z, a second polyline field later
    in the message, ...) is decoded by the generic Python path for that feature only.
 Anything the decoder does not expect at all (groups, a repeated oneof, two-byte tags)
-raises ``_Fallback`` and the whole record goes through the reference path.
+raises ``Fallback`` and the whole record goes through the reference path.
 """
 
 from __future__ import annotations
-
-import struct
 
 import numpy as np
 
 from ..scenario import RoadMap, Scenario, TrafficLights, canonical_states
 from ..womd import NUM_STEPS, MapKind
 from .common import check_current_index, check_steps
+from .records import (
+    Fallback,
+    chain91,
+    chain_py,
+    decode_msg_py,
+    decode_records,
+    fields,
+    fill_block,
+    layout,
+    layout_ok,
+    nonzero_flag,
+    prefix_walk,
+    records_at,
+    skip_to,
+    tag_byte,
+    vvarint,
+)
 from .wire import FIXED32, FIXED64, LEN, VARINT, WireError, as_int32, as_int64, read_varint
-
-
-class _Fallback(Exception):
-    """Bytes outside what the vectorised path handles: use the reference decoder."""
 
 
 # ----------------------------------------------------------------------------- specs
@@ -47,7 +58,6 @@ VALID_COL = 9
 _MAP_POINT = {1: ("f8", 0), 2: ("f8", 1), 3: ("f8", 2)}
 _SIGNAL_STATES = frozenset(range(9))
 _LANE_STATE = {1: ("i64", 0), 2: (("enum", _SIGNAL_STATES), 1), 3: (("msg", _MAP_POINT), 2)}
-_WIRE = {"f8": FIXED64, "f4": FIXED32, "bool": VARINT, "i64": VARINT}
 
 _OBJECT_TYPES = frozenset(range(5))
 _DIFFICULTIES = frozenset(range(3))
@@ -67,330 +77,12 @@ _FEATURES = {
 }
 
 
-def _kind_wire(kind) -> int:
-    if isinstance(kind, tuple):
-        return LEN if kind[0] == "msg" else VARINT
-    return _WIRE[kind]
-
-
-def _tag_byte(field: int, wire: int) -> int:
-    tag = field << 3 | wire
-    if tag >= 0x80:
-        raise _Fallback(f"two-byte tag for field {field}")
-    return tag
-
-
-# ------------------------------------------------------------- generic Python decoding
-def _fields(buf: bytes, pos: int, end: int):
-    """Yield (field, wire, value_start, value_end, varint_value) over buf[pos:end]."""
-    while pos < end:
-        tag = buf[pos]
-        if tag < 0x80:
-            pos += 1
-        else:
-            tag, pos = read_varint(buf, pos)
-        fn, wt = tag >> 3, tag & 7
-        if fn == 0:
-            raise WireError("field number 0")
-        if wt == LEN:
-            n = buf[pos]
-            if n < 0x80:
-                pos += 1
-            else:
-                n, pos = read_varint(buf, pos)
-            yield fn, wt, pos, pos + n, None
-            pos += n
-        elif wt == VARINT:
-            start = pos
-            v = buf[pos]
-            if v < 0x80:
-                pos += 1
-            else:
-                v, pos = read_varint(buf, pos)
-            yield fn, wt, start, pos, v
-        elif wt == FIXED64:
-            yield fn, wt, pos, pos + 8, None
-            pos += 8
-        elif wt == FIXED32:
-            yield fn, wt, pos, pos + 4, None
-            pos += 4
-        else:
-            raise _Fallback(f"wire type {wt}")
-        if pos > end:
-            raise WireError("field runs past the end of its message")
-
-
-def _skip_to(buf: bytes, pos: int, end: int, watch: frozenset) -> int:
-    """Position of the first field at or after ``pos`` whose tag byte is in ``watch``,
-    or ``end``. A tight loop: the tails of map features are walked with it."""
-    while pos < end:
-        tag = buf[pos]
-        if tag in watch:
-            return pos
-        if tag >= 0x80:
-            raise _Fallback("two-byte tag")
-        wt = tag & 7
-        if wt == LEN:
-            n = buf[pos + 1]
-            if n < 0x80:
-                pos += 2 + n
-            else:
-                n, q = read_varint(buf, pos + 1)
-                pos = q + n
-        elif wt == VARINT:
-            pos += 1
-            while buf[pos] >= 0x80:
-                pos += 1
-            pos += 1
-        elif wt == FIXED64:
-            pos += 9
-        elif wt == FIXED32:
-            pos += 5
-        else:
-            raise _Fallback(f"wire type {wt}")
-    if pos > end:
-        raise WireError("field runs past the end of its message")
-    return end
-
-
-def _decode_msg_py(buf: bytes, pos: int, end: int, spec: dict, out: list, base: int = 0) -> list:
-    """Decode one message into ``out`` (a list of column values) with upb semantics:
-    last value wins, fields with the wrong wire type or unknown enum values are ignored."""
-    for fn, wt, s, e, v in _fields(buf, pos, end):
-        entry = spec.get(fn)
-        if entry is None:
-            continue
-        kind, col = entry
-        if wt != _kind_wire(kind):
-            continue
-        if kind == "f8":
-            out[base + col] = struct.unpack_from("<d", buf, s)[0]
-        elif kind == "f4":
-            out[base + col] = struct.unpack_from("<f", buf, s)[0]
-        elif kind == "bool":
-            out[base + col] = 1.0 if v else 0.0
-        elif kind == "i64":
-            out[base + col] = as_int64(v)
-        elif kind[0] == "enum":
-            if as_int32(v) in kind[1]:
-                out[base + col] = as_int32(v)
-        else:  # nested message: merged field by field
-            _decode_msg_py(buf, s, e, kind[1], out, base + col)
-    return out
-
-
-# ------------------------------------------------------------ vectorised sub-records
-def _chain91(arr: np.ndarray, starts: np.ndarray, ends: np.ndarray, tag: int):
-    """Positions [91, n] of 91 consecutive ``tag | len(1 byte) | payload`` records from
-    each start, the position after them, and whether each chain is well formed."""
-    length = arr[1:]  # the length byte follows the tag byte
-    out = np.empty((NUM_STEPS + 1, starts.size), np.int64)
-    out[0] = starts
-    for k in range(NUM_STEPS):  # 2 numpy calls per step for all tracks at once
-        np.add(out[k], length.take(out[k], mode="clip"), out=out[k + 1])
-        out[k + 1] += 2
-    rec, pos = out[:-1], out[-1]
-    safe = np.minimum(rec, arr.size - 2)
-    ok = (arr[safe] == tag).all(axis=0) & (arr[safe + 1] < 0x80).all(axis=0)
-    ok &= (rec < ends).all(axis=0) & (pos <= ends)
-    return rec, pos, ok
-
-
-def _chain_py(buf: bytes, pos: int, end: int, tag: int, out: list) -> int:
-    """Append the positions of a run of ``tag | len(1 byte) | payload`` records; returns
-    the position where the run stopped."""
-    while pos < end and buf[pos] == tag:
-        n = buf[pos + 1]
-        if n >= 0x80 or pos + 2 + n > end:
-            break
-        out.append(pos)
-        pos += 2 + n
-    return pos
-
-
-def _layout(buf: bytes, pos: int, end: int, spec: dict, rec0: int, base: int = 0):
-    """Byte layout of the record starting at ``rec0`` whose payload is buf[pos:end].
-
-    Returns (eq_offsets, eq_values, cont_offsets, fin_offsets, values): the bytes that must
-    be equal in every record of this layout (tags, lengths), the varint bytes that must
-    continue / finish, and the values as (kind, column, offset, nbytes) in field order;
-    offsets are relative to ``rec0``.
-    """
-    eq_off, eq_val, cont, fin, values = [], [], [], [], []
-    p = pos
-    for fn, wt, s, e, _v in _fields(buf, pos, end):
-        eq_off.extend(range(p - rec0, s - rec0))  # tag (and length) bytes
-        eq_val.extend(buf[p:s])
-        entry = spec.get(fn)
-        if wt == VARINT:
-            cont.extend(range(s - rec0, e - 1 - rec0))
-            fin.append(e - 1 - rec0)
-        if entry is not None and wt == _kind_wire(entry[0]):
-            kind, col = entry
-            if isinstance(kind, tuple) and kind[0] == "msg":
-                sub = _layout(buf, s, e, kind[1], rec0, base + col)
-                for acc, part in zip((eq_off, eq_val, cont, fin, values), sub):
-                    acc.extend(part)
-            else:
-                values.append((kind, base + col, s - rec0, e - s))
-        p = e
-    return eq_off, eq_val, cont, fin, values
-
-
-def _varint_values(rows: np.ndarray, off: int, n: int) -> np.ndarray:
-    """int64 values of the n-byte varints at column ``off`` of ``rows`` [M, size] uint8."""
-    if n == 1:
-        return rows[:, off].astype(np.int64)
-    v = np.zeros(rows.shape[0], np.uint64)
-    for i in range(n):
-        v |= (rows[:, off + i] & 0x7F).astype(np.uint64) << np.uint64(7 * i)
-    return v.view(np.int64)
-
-
-def _as_int32(v: np.ndarray) -> np.ndarray:
-    v = v & 0xFFFFFFFF
-    return np.where(v >= 1 << 31, v - (1 << 32), v)
-
-
-_NUMPY = {"f8": "<f8", "f4": "<f4"}
-
-
-def _records_at(buf: bytes, pos: np.ndarray, size: int) -> np.ndarray:
-    """The ``size``-byte records starting at byte positions ``pos``, as an opaque (void)
-    array [len(pos)]: one gather through an every-byte strided view, which numpy copies
-    with a memcpy per record (much faster than a 2-D byte gather)."""
-    n = len(buf) // size
-    base = np.frombuffer(buf, np.dtype((np.void, size)), n)
-    every = np.lib.stride_tricks.as_strided(base, shape=(len(buf) - size + 1,), strides=(1,),
-                                            writeable=False)
-    return every[pos]
-
-
-def _strided(recs: np.ndarray, dtype: str, offset: int, count: int, step: int) -> np.ndarray:
-    """[M, count] view of the values at ``offset``, ``offset + step``, ... of each record."""
-    return np.ndarray((recs.shape[0], count), dtype=dtype, buffer=recs, offset=offset,
-                      strides=(recs.dtype.itemsize, step))
-
-
-def _value_runs(values):
-    """Group consecutive fixed-width values of one kind, in consecutive columns at a constant
-    byte spacing: each run is copied through one 2-D strided view (measured 2x faster than a
-    field-by-field structured view)."""
-    runs: list[list] = []
-    for v in values:
-        cur = runs[-1] if runs else None
-        if (cur and v[0] in _NUMPY and cur[0][0] == v[0] and v[1] == cur[-1][1] + 1
-                and (len(cur) == 1 and v[2] > cur[0][2] or len(cur) > 1 and v[2] - cur[-1][2] == cur[1][2] - cur[0][2])):
-            cur.append(v)
-        else:
-            runs.append([v])
-    return runs
-
-
-def _fill_block(recs: np.ndarray, values, nf: int, ni: int, fblock=None):
-    """Decode one layout's value columns from records ``recs`` (void [M], contiguous) into
-    fresh float64 [M, nf] (or the zeroed ``fblock`` given) and int64 [M, ni] blocks (defaults
-    0; entries in field order, so the last one wins)."""
-    m = recs.shape[0]
-    size = recs.dtype.itemsize
-    if fblock is None:
-        fblock = np.zeros((m, nf), np.float64)
-    iblock = np.zeros((m, ni), np.int64)
-    if m == 0:
-        return fblock, iblock
-    rows = None
-    for run in _value_runs(values):
-        kind, col, off, nbytes = run[0]
-        if kind in _NUMPY:
-            step = run[1][2] - off if len(run) > 1 else nbytes
-            fblock[:, col : col + len(run)] = _strided(recs, _NUMPY[kind], off, len(run), step)
-            continue
-        if rows is None:
-            rows = recs.view(np.uint8).reshape(m, size)
-        if kind == "bool":
-            fblock[:, col] = _varint_values(rows, off, nbytes) != 0
-        elif kind == "i64":
-            iblock[:, col] = _varint_values(rows, off, nbytes)
-        else:  # closed enum: an unknown value leaves the previous one
-            raw = _as_int32(_varint_values(rows, off, nbytes))
-            known = np.isin(raw, list(kind[1]))
-            iblock[:, col] = np.where(known, raw, iblock[:, col])
-    return fblock, iblock
-
-
-def _layout_ok(rows: np.ndarray, eq_off, eq_val, cont, fin) -> np.ndarray:
-    """bool [M]: which byte rows [M, size] have the layout's fixed bytes (one gather of the
-    checked columns; measured faster than strided slices)."""
-    ok = (rows[:, eq_off] == np.array(eq_val, np.uint8)).all(axis=1)
-    if cont:
-        ok &= (rows[:, cont] >= 0x80).all(axis=1)
-    if fin:
-        ok &= (rows[:, fin] < 0x80).all(axis=1)
-    return ok
-
-
-def _decode_records(buf: bytes, arr: np.ndarray, rec: np.ndarray, spec: dict,
-                    fout: np.ndarray, iout: np.ndarray | None = None,
-                    zero_unless: int | None = None, out_rows: np.ndarray | None = None) -> None:
-    """Decode sub-records ``tag | len (1 byte) | payload`` at positions ``rec`` into the rows
-    of ``fout`` [len(rec), nf] (floats) and ``iout`` [len(rec), ni] (ints), upb semantics
-    (``out_rows``: the rows of ``fout`` / ``iout`` that receive record k, default k).
-
-    zero_unless: a float column (the ``valid`` flag); records where it decodes to 0 are left
-    as they are (zero), since the scenario zeroes invalid states anyway (their layout is
-    still checked).
-    """
-    if rec.size == 0:
-        return
-    if out_rows is None:
-        out_rows = np.arange(rec.size)
-    ni = 0 if iout is None else iout.shape[1]
-    lengths = arr[rec + 1]
-    for length in np.flatnonzero(np.bincount(lengths)).tolist():
-        group = np.flatnonzero(lengths == length)
-        size = length + 2
-        recs = _records_at(buf, rec[group], size)
-        layouts = 0
-        while group.size:
-            layouts += 1
-            if layouts > 64:  # pathological: every record laid out differently
-                raise _Fallback("too many record layouts")
-            first = int(rec[group[0]])
-            eq_off, eq_val, cont, fin, values = _layout(buf, first + 2, first + size, spec, first)
-            eq_off.append(0)
-            eq_val.append(buf[first])
-            rows = recs.view(np.uint8).reshape(-1, size)
-            ok = _layout_ok(rows, eq_off, eq_val, cont, fin)
-            whole = bool(ok.all())
-            use = ok if zero_unless is None else ok & _nonzero_flag(rows, values, zero_unless)
-            if use.any():
-                all_used = bool(use.all())
-                fblock, iblock = _fill_block(recs if all_used else recs[use], values,
-                                             fout.shape[1], ni)
-                sel = out_rows[group if all_used else group[use]]
-                fout[sel] = fblock
-                if ni:
-                    iout[sel] = iblock
-            if whole:
-                break
-            group, recs = group[~ok], recs[~ok]
-
-
-def _nonzero_flag(rows: np.ndarray, values, col: int) -> np.ndarray:
-    """bool [M]: the varint flag of column ``col`` is set (last occurrence wins)."""
-    flag = np.zeros(rows.shape[0], bool)
-    for kind, c, off, nbytes in values:
-        if c == col:
-            flag = _varint_values(rows, off, nbytes) != 0
-    return flag
-
-
 def _decode_states(buf: bytes, arr: np.ndarray, rec: np.ndarray, out: np.ndarray) -> None:
     """ObjectState records at ``rec`` into the zeroed ``out`` [M, 10]; invalid states stay 0.
 
     One pass decodes every record with the layout of the most common record length (the
     full, valid state) straight into ``out``; rows that do not have that layout are zeroed
-    and decoded by ``_decode_records`` (invalid states: only their layout is checked)."""
+    and decoded by ``decode_records`` (invalid states: only their layout is checked)."""
     if rec.size == 0:
         return
     lengths = arr[rec + 1]
@@ -399,74 +91,19 @@ def _decode_states(buf: bytes, arr: np.ndarray, rec: np.ndarray, out: np.ndarray
     fits = rec + size <= arr.size
     cand = np.flatnonzero((lengths == main) & fits)
     if cand.size == 0:
-        _decode_records(buf, arr, rec, _OBJECT_STATE, out, zero_unless=VALID_COL)
+        decode_records(buf, arr, rec, _OBJECT_STATE, out, zero_unless=VALID_COL)
         return
-    recs = _records_at(buf, np.where(fits, rec, 0), size)
+    recs = records_at(buf, np.where(fits, rec, 0), size)
     first = int(rec[cand[0]])
-    eq_off, eq_val, cont, fin, values = _layout(buf, first + 2, first + size, _OBJECT_STATE, first)
+    eq_off, eq_val, cont, fin, values = layout(buf, first + 2, first + size, _OBJECT_STATE, first)
     rows = recs.view(np.uint8).reshape(-1, size)
-    ok = fits & (lengths == main) & _layout_ok(rows, eq_off + [0], eq_val + [buf[first]], cont, fin)
+    ok = fits & (lengths == main) & layout_ok(rows, eq_off + [0], eq_val + [buf[first]], cont, fin)
     with np.errstate(invalid="ignore", over="ignore"):  # rows of other layouts hold garbage
-        _fill_block(recs, values, out.shape[1], 0, fblock=out)
-    out[~(ok & _nonzero_flag(rows, values, VALID_COL))] = 0.0
+        fill_block(recs, values, out.shape[1], 0, fblock=out)
+    out[~(ok & nonzero_flag(rows, values, VALID_COL))] = 0.0
     rest = np.flatnonzero(~ok)
     if rest.size:  # other layouts (mostly invalid states: only checked, left zero)
-        _decode_records(buf, arr, rec[rest], _OBJECT_STATE, out, zero_unless=VALID_COL, out_rows=rest)
-
-
-# ------------------------------------------------------------ vectorised headers
-def _vvarint(arr: np.ndarray, pos: np.ndarray, nmax: int):
-    """Varints at byte positions ``pos`` (at most ``nmax`` bytes each, nmax <= 9):
-    (value int64, length, ok); ok is False where a varint is longer than nmax."""
-    limit = arr.size - 1
-    b = arr[np.minimum(pos, limit)].astype(np.int64)
-    val = b & 0x7F
-    length = np.ones(pos.shape, np.int64)
-    cont = b >= 0x80
-    for i in range(1, nmax):
-        if not cont.any():
-            break
-        b = arr[np.minimum(pos + i, limit)].astype(np.int64)
-        val |= np.where(cont, (b & 0x7F) << (7 * i), 0)
-        length += cont
-        cont &= b >= 0x80
-    return val, length, ~cont
-
-
-def _prefix_walk(arr, pos, end, stop_tags, watches, steps: int = 6):
-    """Walk the leading varint / fixed fields of many messages at once, until each reaches
-    a field whose tag byte is ``stop_tags[i]`` (or its end).
-
-    watches: [(tag bytes [n], highest known enum value [n] or None for int32)]; returns (stop
-    positions, ok, the last value of each watched field, default 0). ok is False where a
-    message needs the Python path (a LEN field before the stop, long varints, too many
-    fields); its other outputs are then meaningless.
-    """
-    pos = pos.copy()
-    ok = np.ones(pos.shape, bool)
-    vals = [np.zeros(pos.shape, np.int64) for _ in watches]
-    for _ in range(steps):
-        tag = arr[np.minimum(pos, arr.size - 1)].astype(np.int64)
-        active = ok & (pos < end) & (tag != stop_tags)
-        if not active.any():
-            return pos, ok, vals
-        wt = tag & 7
-        v, n, vok = _vvarint(arr, pos + 1, 5)
-        is_var = wt == VARINT
-        for (wtag, kmax), out in zip(watches, vals):
-            hit = active & is_var & vok & (tag == wtag)
-            if kmax is not None:  # closed enum 0..kmax: unknown values are ignored
-                hit &= v <= kmax
-            else:
-                v32 = v & 0xFFFFFFFF
-                v = np.where(hit, np.where(v32 >= 1 << 31, v32 - (1 << 32), v32), v)
-            out[hit] = v[hit]
-        step = np.where(is_var, 1 + n, np.where(wt == FIXED64, 9, np.where(wt == FIXED32, 5, 0)))
-        ok &= ~active | ((tag < 0x80) & (step > 0) & (~is_var | vok))
-        pos = np.where(active & ok, pos + step, pos)
-    tag = arr[np.minimum(pos, arr.size - 1)]
-    ok &= (pos >= end) | (tag == stop_tags)
-    return pos, ok, vals
+        decode_records(buf, arr, rec[rest], _OBJECT_STATE, out, zero_unless=VALID_COL, out_rows=rest)
 
 
 # --------------------------------------------------------------------------- tracks
@@ -479,20 +116,20 @@ def _tracks(buf, arr, spans):
     if n == 0:
         return ids, types, states, []
     starts, ends = (np.array(c, np.int64) for c in zip(*spans))
-    first_state, ok, (ids[:], types[:]) = _prefix_walk(
-        arr, starts, ends, _tag_byte(3, LEN),
-        [(_tag_byte(1, VARINT), None), (_tag_byte(2, VARINT), max(_OBJECT_TYPES))])
+    first_state, ok, (ids[:], types[:]) = prefix_walk(
+        arr, starts, ends, tag_byte(3, LEN),
+        [(tag_byte(1, VARINT), None), (tag_byte(2, VARINT), max(_OBJECT_TYPES))])
     for i in np.flatnonzero(~ok).tolist():  # unusual headers: Python
         s, e = spans[i]
         first_state[i] = e
-        for fn, wt, vs, ve, v in _fields(buf, s, e):
+        for fn, wt, vs, ve, v in fields(buf, s, e):
             if fn == 3 and wt == LEN:
                 first_state[i] = _tag_start(buf, vs)
                 break
             _track_scalar(fn, wt, v, i, ids, types)
-    rec, stop, fast = _chain91(arr, first_state, ends, _tag_byte(3, LEN))
+    rec, stop, fast = chain91(arr, first_state, ends, tag_byte(3, LEN))
     for i in np.flatnonzero(fast & (stop < ends)):  # fields after the run of states
-        for fn, wt, vs, ve, v in _fields(buf, int(stop[i]), int(ends[i])):
+        for fn, wt, vs, ve, v in fields(buf, int(stop[i]), int(ends[i])):
             if fn == 3 and wt == LEN:
                 fast[i] = False  # more states: the generic path counts and decodes them
                 break
@@ -518,7 +155,7 @@ def _tag_start(buf: bytes, value_start: int) -> int:
     p = value_start - 1  # last byte of the length varint
     while p > 0 and buf[p - 1] >= 0x80:
         p -= 1
-    return p - 1  # one-byte tags only (_tag_byte checks the fields we chain)
+    return p - 1  # one-byte tags only (tag_byte checks the fields we chain)
 
 
 def _track_scalar(fn, wt, v, i, ids, types):
@@ -532,9 +169,9 @@ def _track_scalar(fn, wt, v, i, ids, types):
 
 def _track_py(buf, s, e):
     tid, ttype, rows = 0, 0, []
-    for fn, wt, vs, ve, v in _fields(buf, s, e):
+    for fn, wt, vs, ve, v in fields(buf, s, e):
         if fn == 3 and wt == LEN:
-            rows.append(_decode_msg_py(buf, vs, ve, _OBJECT_STATE, [0.0] * 10))
+            rows.append(decode_msg_py(buf, vs, ve, _OBJECT_STATE, [0.0] * 10))
         elif wt == VARINT and fn == 1:
             tid = as_int32(v)
         elif wt == VARINT and fn == 2 and as_int32(v) in _OBJECT_TYPES:
@@ -551,22 +188,22 @@ _PTAG_LUT = np.full(256, -1, np.int64)
 _TTAG_LUT = np.full(256, -1, np.int64)
 _TMAX_LUT = np.full(256, -1, np.int64)
 for _fn, (_k, _p, _rep, _t, _known) in _FEATURES.items():
-    _tb = _tag_byte(_fn, LEN)
+    _tb = tag_byte(_fn, LEN)
     _ONEOF_LUT[_tb], _KIND_LUT[_tb], _REPEATED_LUT[_tb] = _fn, int(_k), _rep
-    _PTAG_LUT[_tb] = _tag_byte(_p, LEN)
+    _PTAG_LUT[_tb] = tag_byte(_p, LEN)
     if _t:
-        _TTAG_LUT[_tb], _TMAX_LUT[_tb] = _tag_byte(_t, VARINT), max(_known)
+        _TTAG_LUT[_tb], _TMAX_LUT[_tb] = tag_byte(_t, VARINT), max(_known)
 
 
 def _feature_headers(arr, spans):
     """All MapFeature headers at once, for the usual ``id | oneof`` layout:
     (ids, oneof tag byte, inner start, inner end, ok) arrays; ok False -> Python."""
     s, e = (np.array(c, np.int64) for c in zip(*spans))
-    fid, n1, ok = _vvarint(arr, s + 1, 5)
-    ok &= arr[s] == _tag_byte(1, VARINT)
+    fid, n1, ok = vvarint(arr, s + 1, 5)
+    ok &= arr[s] == tag_byte(1, VARINT)
     p = s + 1 + n1
     tag = arr[np.minimum(p, arr.size - 1)]
-    size, n2, ok2 = _vvarint(arr, p + 1, 4)
+    size, n2, ok2 = vvarint(arr, p + 1, 4)
     inner = p + 1 + n2
     ok &= ok2 & (_ONEOF_LUT[tag] > 0) & (inner + size == e)
     return fid, tag, inner, e, ok
@@ -576,23 +213,23 @@ def _feature_py(buf: bytes, pos: int, end: int):
     """The generic path for one MapFeature: (id, oneof field, subtype, xyz rows), or None
     when it has no feature_data (the reference path drops those too)."""
     fid, oneof, inner = 0, None, (0, 0)
-    for fn, wt, vs, ve, v in _fields(buf, pos, end):
+    for fn, wt, vs, ve, v in fields(buf, pos, end):
         if fn == 1 and wt == VARINT:
             fid = as_int64(v)
         elif wt == LEN and fn in _FEATURES:
             if oneof is not None:
-                raise _Fallback("more than one feature_data field")
+                raise Fallback("more than one feature_data field")
             oneof, inner = fn, (vs, ve)
     if oneof is None:
         return None
     _, pfield, repeated, tfield, known = _FEATURES[oneof]
     subtype, pts, point = 0, [], None
-    for fn, wt, vs, ve, v in _fields(buf, *inner):
+    for fn, wt, vs, ve, v in fields(buf, *inner):
         if fn == pfield and wt == LEN:
             if repeated:
-                pts.append(_decode_msg_py(buf, vs, ve, _MAP_POINT, [0.0] * 3))
+                pts.append(decode_msg_py(buf, vs, ve, _MAP_POINT, [0.0] * 3))
             else:  # a singular message field seen twice is merged
-                point = _decode_msg_py(buf, vs, ve, _MAP_POINT, point or [0.0] * 3)
+                point = decode_msg_py(buf, vs, ve, _MAP_POINT, point or [0.0] * 3)
         elif fn == tfield and wt == VARINT and as_int32(v) in known:
             subtype = as_int32(v)
     if point is not None:
@@ -607,7 +244,7 @@ def _roadmap(buf, arr, spans) -> RoadMap:
         return RoadMap.empty()
     fid, tag, inner, end, ok = _feature_headers(arr, spans)
     ptag, ttag = _PTAG_LUT[tag], _TTAG_LUT[tag]
-    first, pok, (subtype,) = _prefix_walk(arr, inner, end, ptag, [(ttag, _TMAX_LUT[tag])])
+    first, pok, (subtype,) = prefix_walk(arr, inner, end, ptag, [(ttag, _TMAX_LUT[tag])])
     fast = ok & pok & _REPEATED_LUT[tag] & (first < end)
     kind = _KIND_LUT[tag]
     fi = np.flatnonzero(fast)
@@ -665,9 +302,9 @@ def _point_runs(buf, arr, start, end, ptag, ttag, tmax, subtype, fi):
         return counts, None, []
     p0 = int(start[0])
     if buf[p0 + 1] >= 0x80:
-        raise _Fallback("map point longer than 127 bytes")
+        raise Fallback("map point longer than 127 bytes")
     size = 2 + buf[p0 + 1]
-    eq_off, eq_val, cont, fin, values = _layout(buf, p0 + 2, p0 + size, _MAP_POINT, p0)
+    eq_off, eq_val, cont, fin, values = layout(buf, p0 + 2, p0 + size, _MAP_POINT, p0)
     eq_off.append(1)
     eq_val.append(buf[p0 + 1])
     nmax = (end - start) // size
@@ -675,9 +312,9 @@ def _point_runs(buf, arr, start, end, ptag, ttag, tmax, subtype, fi):
     seg = np.repeat(np.arange(start.size), nmax)
     first = np.cumsum(nmax) - nmax
     local = np.arange(total) - first[seg]
-    recs = _records_at(buf, start[seg] + local * size, size)
+    recs = records_at(buf, start[seg] + local * size, size)
     rows = recs.view(np.uint8).reshape(total, size)
-    ok = _layout_ok(rows, eq_off, eq_val, cont, fin) & (rows[:, 0] == ptag[seg])
+    ok = layout_ok(rows, eq_off, eq_val, cont, fin) & (rows[:, 0] == ptag[seg])
     run = np.zeros(start.size, np.int64)
     has = nmax > 0
     if total:
@@ -688,7 +325,7 @@ def _point_runs(buf, arr, start, end, ptag, ttag, tmax, subtype, fi):
         p, e, pt, tt = int(tail[j]), int(end[j]), int(ptag[j]), int(ttag[j])
         watch = _WATCH[pt, tt]
         while run[j] and p < e:
-            p = _skip_to(buf, p, e, watch)
+            p = skip_to(buf, p, e, watch)
             if p >= e:
                 break
             if buf[p] == pt:
@@ -700,7 +337,7 @@ def _point_runs(buf, arr, start, end, ptag, ttag, tmax, subtype, fi):
         if run[j] == 0:
             slow.append(int(fi[j]))
     keep = local < run[seg]
-    fblock, _ = _fill_block(recs[keep], values, 3, 0)
+    fblock, _ = fill_block(recs[keep], values, 3, 0)
     return run, fblock, slow
 
 
@@ -713,12 +350,12 @@ def _lights(buf, arr, spans) -> TrafficLights:
     spans = spans[:NUM_STEPS]
     if not spans:
         return TrafficLights.empty(0)
-    tag = _tag_byte(1, LEN)
+    tag = tag_byte(1, LEN)
     rec: list[int] = []
     counts = []
     for s, e in spans:
         before = len(rec)
-        stop = _chain_py(buf, s, e, tag, rec)
+        stop = chain_py(buf, s, e, tag, rec)
         if stop < e:
             return _lights_py(buf, spans)  # anything but a plain run of lane states
         counts.append(len(rec) - before)
@@ -738,8 +375,8 @@ def _lights(buf, arr, spans) -> TrafficLights:
 
 
 def _lights_py(buf, spans) -> TrafficLights:
-    rows = [[_decode_msg_py(buf, vs, ve, _LANE_STATE, [0, 0, 0.0, 0.0, 0.0])
-             for fn, wt, vs, ve, _ in _fields(buf, s, e) if fn == 1 and wt == LEN]
+    rows = [[decode_msg_py(buf, vs, ve, _LANE_STATE, [0, 0, 0.0, 0.0, 0.0])
+             for fn, wt, vs, ve, _ in fields(buf, s, e) if fn == 1 and wt == LEN]
             for s, e in spans]
     out = TrafficLights.empty(max(len(r) for r in rows))
     for t, r in enumerate(rows):
@@ -753,7 +390,7 @@ def _lights_py(buf, spans) -> TrafficLights:
 def _decode_lane_states(buf, arr, rec, flat, ints):
     """Lane states: lane id and state into ``ints`` [M, 2], stop point into ``flat`` [M, 3]."""
     spec = {1: ("i64", 0), 2: _LANE_STATE[2], 3: (("msg", _MAP_POINT), 0)}
-    _decode_records(buf, arr, rec, spec, flat, ints)
+    decode_records(buf, arr, rec, spec, flat, ints)
 
 
 # ------------------------------------------------------------------------ top level
@@ -763,7 +400,7 @@ def parse_fast(data: bytes, source: str = "", record_index: int = -1,
     (``tracks_only``: without map and signals)."""
     try:
         return _parse(data, source, record_index, tracks_only)
-    except (_Fallback, WireError, IndexError):
+    except (Fallback, WireError, IndexError):
         from .reference import parse_reference  # noqa: PLC0415
 
         return parse_reference(data, source, record_index)
@@ -779,7 +416,7 @@ def _top_level(buf: bytes):
     while pos < end:
         tag = buf[pos]
         if tag >= 0x80:
-            raise _Fallback("two-byte top-level tag")
+            raise Fallback("two-byte top-level tag")
         pos += 1
         wt = tag & 7
         if wt == LEN:
@@ -802,7 +439,7 @@ def _top_level(buf: bytes):
         elif wt == FIXED32:
             pos += 4
         else:
-            raise _Fallback(f"wire type {wt}")
+            raise Fallback(f"wire type {wt}")
     if pos != end:
         raise WireError("the last top-level field runs past the end of the record")
     return spans, other, varints
@@ -836,7 +473,7 @@ def _parse(buf: bytes, source: str, record_index: int, tracks_only: bool = False
     pidx, pdiff = [], []
     for s, e in preds:
         ti, d = 0, 0
-        for fn, wt, _, _, v in _fields(buf, s, e):
+        for fn, wt, _, _, v in fields(buf, s, e):
             if wt == VARINT and fn == 1:
                 ti = as_int32(v)
             elif wt == VARINT and fn == 2 and as_int32(v) in _DIFFICULTIES:

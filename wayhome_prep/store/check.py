@@ -13,7 +13,6 @@ from .fs import StoreFS
 from .read import PartReader
 from .schema import ARRAYS, NAMES, ROOT_KEYS, sample_shapes
 from .store import read_root, scan_parts
-from .writer import PARTS
 
 _VALID = FUTURE_FEATURES.index("valid")
 
