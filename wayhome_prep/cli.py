@@ -219,9 +219,12 @@ def inspect(store, as_json):
 @_errors_to_exit
 def validate(store, quick):
     """Check a store: schema, completeness, counts, value sanity. Exit 1 on any problem."""
+    from .progress import ProgressLine  # noqa: PLC0415
     from .store.check import validate_store  # noqa: PLC0415
 
-    problems = validate_store(store, full=not quick)
+    line = ProgressLine("validate", "parts")
+    problems = validate_store(store, full=not quick, on_part=lambda d, t: line.update(d, t))
+    line.close()
     if problems:
         click.echo(f"{store}: {len(problems)} problem(s)", err=True)
         for p in problems:

@@ -47,9 +47,10 @@ def inspect_store(url: str) -> dict:
     }
 
 
-def validate_store(url: str, full: bool = True) -> list[str]:
+def validate_store(url: str, full: bool = True, on_part=None) -> list[str]:
     """Problems found (empty list = valid): metadata, schema, completeness, counts and, with
-    ``full``, every sample's values (no NaN, flags consistent, heatmaps in range)."""
+    ``full``, every sample's values (no NaN, flags consistent, heatmaps in range).
+    ``on_part(done, total)`` is called after each part (for a progress line)."""
     fs = StoreFS(url)
     try:
         attrs = read_root(fs)
@@ -69,25 +70,32 @@ def validate_store(url: str, full: bool = True) -> list[str]:
     shapes = sample_shapes(spec)
     summary = attrs.get("summary") or {}
     n_total = 0
-    for p in complete:
-        try:
-            reader = PartReader(fs, p, shapes, NAMES)
-        except StoreError as e:
-            problems.append(str(e))
-            continue
+    for done, p in enumerate(complete, 1):
+        problems += _check_part(fs, p, shapes, spec, full)
         n_total += p.num_samples
-        st = p.attrs.get("stats", {})
-        if st.get("predict_written", 0) + st.get("extra_written", 0) != p.num_samples:
-            problems.append(f"part {p.part_id}: stats count {st.get('predict_written')} + "
-                            f"{st.get('extra_written')} samples, the arrays hold {p.num_samples}")
-        if full:
-            problems += _check_values(reader, spec)
-        reader.close()
+        if on_part:
+            on_part(done, len(complete))
     if summary and summary.get("samples") != n_total:
         problems.append(f"summary: {summary.get('samples')} samples, the parts hold {n_total}")
     if summary and not summary.get("accounted", True):
         problems.append("summary: tracks to predict written + skipped != tracks to predict")
     return problems
+
+
+def _check_part(fs: StoreFS, p, shapes: dict, spec: BuildSpec, full: bool) -> list[str]:
+    try:
+        reader = PartReader(fs, p, shapes, NAMES)
+    except StoreError as e:
+        return [str(e)]
+    out = []
+    st = p.attrs.get("stats", {})
+    if st.get("predict_written", 0) + st.get("extra_written", 0) != p.num_samples:
+        out.append(f"part {p.part_id}: stats count {st.get('predict_written')} + "
+                   f"{st.get('extra_written')} samples, the arrays hold {p.num_samples}")
+    if full:
+        out += _check_values(reader, spec)
+    reader.close()
+    return out
 
 
 def _check_values(reader: PartReader, spec: BuildSpec) -> list[str]:
