@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from common import EXAMPLE_FILE, SCENARIO_FILE, first_record, save, table
+from common import EXAMPLE_FILE, SCENARIO_FILE, first_record, machine_factor, save, table
 
 from wayhome_prep.convert import ConvertOptions, convert
 from wayhome_prep.io.tfrecord import iter_records, write_records
@@ -75,6 +75,7 @@ def main() -> dict:
     ap.add_argument("--copies", type=int, default=60, help="copies of each real record")
     ap.add_argument("--keep", action="store_true")
     args = ap.parse_args()
+    factor_before = machine_factor()
     work = Path(tempfile.mkdtemp(prefix="wayhome-bench-"))
     try:
         real_dir, syn_dir = work / "real", work / "synthetic"
@@ -92,9 +93,14 @@ def main() -> dict:
                 rows.append([name, label, r["samples"], f"{r['seconds']:.1f}", f"{r['samples_per_s']:.0f}",
                              f"{r['samples_per_s'] / npz['samples_per_s']:.2f}x", f"{r['bytes_per_sample'] / 1e3:.1f}",
                              f"{r.get('peak_rss_mb', 0):.0f}" if "peak_rss_mb" in r else "-"])
-        print(table(rows, ["input", "writer", "samples", "s", "samples/s", "vs npz", "KB/sample", "peak MB"]))
+        factor = (factor_before + machine_factor()) / 2
+        for r in rows:
+            r.insert(5, f"{float(r[4]) * factor:.0f}")
+        print(table(rows, ["input", "writer", "samples", "s", "samples/s", "at ref.", "vs npz", "KB/sample", "peak MB"]))
         for name, r in out.items():
             print(f"{name}: 2 workers / 1 worker = {r['scaling_2_over_1']:.2f}x")
+        print(f"machine factor {factor:.2f} (mean before / after); 'at ref.' = samples/s x factor")
+        out["machine_factor"] = factor
         save("convert", out)
         return out
     finally:

@@ -16,7 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from common import EXAMPLE_FILE, SCENARIO_FILE, first_record, save, table
+from common import EXAMPLE_FILE, SCENARIO_FILE, first_record, machine_factor, save, table
 
 from wayhome_prep.coverage import CoverageSpec
 from wayhome_prep.coverage_report import count_records_unit, coverage_report, plan_coverage
@@ -43,6 +43,7 @@ def main() -> dict:
     ap.add_argument("--scenarios", type=int, default=300)
     ap.add_argument("--copies", type=int, default=150)
     args = ap.parse_args()
+    factor_before = machine_factor()
     work = Path(tempfile.mkdtemp(prefix="wayhome-cov-"))
     try:
         inputs = {
@@ -63,7 +64,12 @@ def main() -> dict:
                                             "command_seconds": total, "command_scenarios_per_s": n / total}
                 rows.append([name, label, n, f"{n / dt:.0f}", f"{n / total:.0f}",
                              ("yes" if n / dt >= 200 else "NO") if not k else "-"])
-        print(table(rows, ["input", "what", "scenarios", "scen/s (work)", "scen/s (command)", ">= 200/s"]))
+        factor = (factor_before + machine_factor()) / 2
+        for r in rows:
+            r.insert(4, f"{float(r[3]) * factor:.0f}")
+        print(table(rows, ["input", "what", "scenarios", "scen/s (work)", "at ref.", "scen/s (command)", ">= 200/s"]))
+        print(f"machine factor {factor:.2f} (mean before / after); 'at ref.' = scenarios/s (work) x factor")
+        out["machine_factor"] = factor
         save("coverage", out)
         return out
     finally:

@@ -12,7 +12,16 @@ from __future__ import annotations
 
 import argparse
 
-from common import EXAMPLE_FILE, SCENARIO_FILE, first_record, interleaved_ms, save, table
+from common import (
+    EXAMPLE_FILE,
+    REFERENCE_FROMSTRING_MS,
+    SCENARIO_FILE,
+    first_record,
+    interleaved_ms,
+    reference_call,
+    save,
+    table,
+)
 
 from wayhome_prep.io.encode import encode_scenario
 from wayhome_prep.parse import parse_record
@@ -31,21 +40,30 @@ def main() -> dict:
         "synthetic, other field order": encode_scenario(big, state_order=[11, 10, 9, 8, 7, 6, 5, 4, 3, 2]),
     }
     rows, out = [], {}
+    probe = reference_call()
     for name, data in cases.items():
         fast = parse_record(data, "scenario", fast=True)
         naive = parse_record(data, "scenario", fast=False)
         assert scenario_diff(fast, naive) == [], name
         m = interleaved_ms({"fast": lambda: parse_record(data, "scenario", fast=True),
-                            "naive": lambda: parse_record(data, "scenario", fast=False)}, args.repeat)
+                            "naive": lambda: parse_record(data, "scenario", fast=False),
+                            "probe": probe}, args.repeat)
+        factor = m["probe"] / REFERENCE_FROMSTRING_MS
         out[name] = {"tracks": fast.num_tracks, "map_points": int(fast.roadmap.points.shape[0]),
-                     "fast_ms": m["fast"], "naive_ms": m["naive"], "speedup": m["naive"] / m["fast"]}
-        rows.append([name, fast.num_tracks, fast.roadmap.points.shape[0], f"{m['fast']:.2f}", f"{m['naive']:.2f}",
+                     "fast_ms": m["fast"], "naive_ms": m["naive"], "speedup": m["naive"] / m["fast"],
+                     "machine_factor": factor}
+        rows.append([name, fast.num_tracks, fast.roadmap.points.shape[0], f"{m['fast']:.2f}",
+                     f"{m['fast'] / factor:.2f}", f"{m['naive']:.2f}",
                      f"{m['naive'] / m['fast']:.1f}x", "yes" if m["fast"] <= 6.0 else "NO"])
     ex = first_record(EXAMPLE_FILE)
-    m = interleaved_ms({"fast": lambda: parse_record(ex, "tf_example")}, args.repeat)
-    out["real tf.Example (128 agents)"] = {"fast_ms": m["fast"]}
-    rows.append(["real tf.Example (128 agents)", 128, 20000, f"{m['fast']:.2f}", "-", "-", "-"])
-    print(table(rows, ["case", "tracks", "map pts", "fast ms", "naive ms", "speedup", "<= 6 ms"]))
+    m = interleaved_ms({"fast": lambda: parse_record(ex, "tf_example"), "probe": probe}, args.repeat)
+    factor = m["probe"] / REFERENCE_FROMSTRING_MS
+    out["real tf.Example (128 agents)"] = {"fast_ms": m["fast"], "machine_factor": factor}
+    rows.append(["real tf.Example (128 agents)", 128, 20000, f"{m['fast']:.2f}", f"{m['fast'] / factor:.2f}",
+                 "-", "-", "-"])
+    print(table(rows, ["case", "tracks", "map pts", "fast ms", "at ref.", "naive ms", "speedup", "<= 6 ms"]))
+    print("at ref. = fast ms / machine factor, the factor being protobuf's own parse of the real record "
+          "(measured interleaved with each case) over its 1.3 ms in shared/docs/measured.md")
     save("parse", out)
     return out
 

@@ -18,7 +18,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from common import save, table
+from common import machine_factor, save, table
 
 from wayhome_prep.convert import ConvertOptions, convert
 from wayhome_prep.reader import open_store
@@ -93,6 +93,7 @@ def main() -> dict:
     ap.add_argument("--epochs", type=int, default=2)
     ap.add_argument("--batch", type=int, default=64)
     args = ap.parse_args()
+    factor_before = machine_factor()
     work = Path(tempfile.mkdtemp(prefix="wayhome-read-"))
     try:
         paths = write_synthetic(str(work / "in"), args.scenarios, files=4, seed=5)
@@ -116,10 +117,12 @@ def main() -> dict:
                "npz_per_sample": npz_reader(files, args.batch, args.threads, args.epochs),
                "zarr_python": zarr_python(store, args.batch, min(300, len(ds)))}
         base = res["npz_per_sample"]
-        rows = [[k, f"{res[k]:.0f}", f"{res[k] / base:.2f}x"] for k in
+        factor = res["machine_factor"] = (factor_before + machine_factor()) / 2
+        rows = [[k, f"{res[k]:.0f}", f"{res[k] * factor:.0f}", f"{res[k] / base:.2f}x"] for k in
                 ("ours_random", "ours_shard_order", "ours_1_thread", "npz_per_sample", "zarr_python")]
         print(f"{len(ds)} samples, batches of {args.batch}, {args.threads} threads, warm page cache")
-        print(table(rows, ["reader", "samples/s", "vs npz"]))
+        print(table(rows, ["reader", "samples/s", "at ref.", "vs npz"]))
+        print(f"machine factor {factor:.2f} (mean before / after); 'at ref.' = samples/s x factor")
         print("target >= 1500 samples/s:", "yes" if res["ours_random"] >= 1500 else "NO")
         res["disk_bytes_store"] = sum(os.path.getsize(os.path.join(d, f)) for d, _, fs in os.walk(store) for f in fs)
         res["disk_bytes_npz"] = sum(os.path.getsize(f) for f in files)

@@ -17,7 +17,16 @@ import time
 
 import cv2
 import numpy as np
-from common import EXAMPLE_FILE, SCENARIO_FILE, first_record, save, table
+from common import (
+    EXAMPLE_FILE,
+    REFERENCE_FROMSTRING_MS,
+    SCENARIO_FILE,
+    first_record,
+    reference_call,
+    save,
+    table,
+    timed_call,
+)
 
 from wayhome_prep.parse import parse_record
 from wayhome_prep.sample import ScenarioSamples
@@ -88,19 +97,19 @@ def case_times(scn, spec: BuildSpec, repeat: int, naive: bool) -> dict:
     ss = ScenarioSamples(scn, spec)
     setup_ms = 1e3 * (time.perf_counter() - t)
     n = len(ss)
-    fast, slow = [], []
+    fast, slow, ref = [], [], []
+    probe = reference_call()
     for _ in range(repeat):
         for k in range(n):
-            t = time.perf_counter()
-            ss.build(k)
-            fast.append(time.perf_counter() - t)
+            ss.build(k)  # warm
+            fast += [timed_call(lambda: ss.build(k)) for _ in range(3)]
+            ref.append(timed_call(probe))
             if naive:
-                t = time.perf_counter()
-                naive_sample(scn, int(ss.selection.track_indices[k]), spec)
-                slow.append(time.perf_counter() - t)
+                slow.append(timed_call(lambda: naive_sample(scn, int(ss.selection.track_indices[k]), spec)))
     med = 1e3 * statistics.median(fast)
     return {"samples": n, "build_ms": med, "setup_ms": setup_ms, "amortised_ms": med + setup_ms / max(n, 1),
-            "naive_ms": 1e3 * statistics.median(slow) if slow else None}
+            "naive_ms": 1e3 * statistics.median(slow) if slow else None,
+            "machine_factor": 1e3 * statistics.median(ref) / REFERENCE_FROMSTRING_MS}
 
 
 def main() -> dict:
@@ -119,10 +128,12 @@ def main() -> dict:
             r = case_times(scn, spec, args.repeat, naive=horizons == "3,5,8")
             out[f"{name} / {horizons}"] = r
             rows.append([name, horizons, r["samples"], f"{r['build_ms']:.2f}", f"{r['amortised_ms']:.2f}",
+                         f"{r['amortised_ms'] / r['machine_factor']:.2f}",
                          "-" if r["naive_ms"] is None else f"{r['naive_ms']:.1f}",
                          "-" if r["naive_ms"] is None else f"{r['naive_ms'] / r['build_ms']:.1f}x",
                          "yes" if r["amortised_ms"] <= target else "NO"])
-    print(table(rows, ["scene", "horizons", "samples", "ms/sample", "+setup", "naive ms", "speedup", "target"]))
+    print(table(rows, ["scene", "horizons", "samples", "ms/sample", "+setup", "at ref.", "naive ms", "speedup", "target"]))
+    print("at ref. = (ms/sample + setup) / machine factor (the probe measured interleaved; see common.py)")
     save("sample", out)
     return out
 
