@@ -64,11 +64,10 @@ class Progress:
         return time.perf_counter() - self.started
 
 
-def plan_inputs(inputs: Sequence[str], opts: ConvertOptions) -> tuple[list[str], list[Unit], list[str]]:
-    """(files, units, notes about unreadable headers found while planning)."""
+def plan_inputs(inputs: Sequence[str], opts: ConvertOptions) -> tuple[list[str], list[Unit], dict]:
+    """(files, units, record counts per local file: None for URLs)."""
     paths = expand_inputs(inputs)
     counts: dict[str, int | None] = {}
-    notes = []
     formats: dict[str, str | None] = {}
     for p in paths:
         if is_url(p):
@@ -77,12 +76,10 @@ def plan_inputs(inputs: Sequence[str], opts: ConvertOptions) -> tuple[list[str],
             n, err = scan_records(p)
             # a framing problem at record n: plan it too, so the run reports it
             counts[p] = n + 1 if err is not None else n
-            if err is not None:
-                notes.append(str(err))
         formats[p] = opts.fmt or _file_format(p)
     units = plan_units(paths, counts, opts.records_per_part, opts.limit)
     units = [Unit(u.part_id, u.path, u.file_index, u.start, u.stop, formats[u.path]) for u in units]
-    return paths, units, notes
+    return paths, units, counts
 
 
 def _file_format(path: str, tries: int = 8) -> str | None:
@@ -101,21 +98,16 @@ def _file_format(path: str, tries: int = 8) -> str | None:
     return None
 
 
-def _unit_bytes(u: Unit) -> float:
+def _unit_bytes(u: Unit, counts: dict) -> float:
     """Estimated input bytes of a unit (its share of the file), for scheduling."""
     try:
         size = file_size(u.path)
     except (OSError, InputError):
         return 0.0
-    if u.stop is None:
+    n = counts.get(u.path)
+    if u.stop is None or not n:
         return float(size)
-    n = max(_record_count(u.path), 1)
     return size * (u.stop - u.start) / n
-
-
-@functools.lru_cache(maxsize=4096)
-def _record_count(path: str) -> int:
-    return scan_records(path)[0] if not is_url(path) else 1
 
 
 def prepare_store(url: str, spec: BuildSpec, opts: ConvertOptions, paths: list[str],
@@ -184,11 +176,11 @@ def convert(inputs: Sequence[str], store_url: str, spec: BuildSpec, opts: Conver
             on_progress: Callable[[Progress], None] | None = None) -> tuple[dict, Progress]:
     """Run a whole conversion; returns (summary, progress facts). Raises the first error under
     ``on_error = fail`` after recording what was completed."""
-    paths, units, _notes = plan_inputs(inputs, opts)
+    paths, units, counts = plan_inputs(inputs, opts)
     fs, done = prepare_store(store_url, spec, opts, paths, units)
     todo = [u for u in units if u.part_id not in done]
     if opts.workers > 1 or opts.scheduler:  # biggest first, so the workers finish together
-        todo.sort(key=_unit_bytes, reverse=True)
+        todo.sort(key=lambda u: _unit_bytes(u, counts), reverse=True)
     prog = Progress(parts_total=len(units), parts_done=len(done), parts_resumed=len(done))
     prog.samples = prog.resumed_samples = sum(int(a["num_samples"]) for a in done.values())
     job = Job(store_url, spec, opts.shard_size, opts.on_error, opts.fast_parse)

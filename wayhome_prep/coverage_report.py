@@ -61,12 +61,12 @@ def _is_store(path: str) -> bool:
 
 def count_records_unit(unit: Unit, spec: CoverageSpec) -> UnitResult:
     """Counts of one record range (tracks only; bad records are counted, not fatal)."""
-    from .part import _records, _Tally, error_reason  # noqa: PLC0415
+    from .part import Tally, error_reason, unit_records  # noqa: PLC0415
 
     res = UnitResult(Counts.zeros(spec), Oracle.zeros(spec))
-    tally = _Tally()
+    tally = Tally()
     budget = spec.oracle_per_unit
-    for idx, data in _records(unit, tally, "skip"):
+    for idx, data in unit_records(unit, tally, "skip"):
         res.records += 1
         try:
             fmt = unit.fmt or detect_format(data, unit.path, idx)

@@ -48,7 +48,7 @@ def error_reason(e: RecordError) -> str:
     return "bad_scenario"
 
 
-class _Tally:
+class Tally:
     """Counts that end up in the part's metadata (deterministic: no timings)."""
 
     def __init__(self):
@@ -74,7 +74,7 @@ class _Tally:
                 "records_failed": dict(sorted(self.failed.items())), "errors": self.messages}
 
 
-def _records(unit: Unit, tally: _Tally, on_error: str):
+def unit_records(unit: Unit, tally: Tally, on_error: str):
     """(index, bytes) of the unit's readable records; CRC failures skip one record, framing
     failures end the file (each counted; raised under ``fail``)."""
     start = unit.start
@@ -98,9 +98,9 @@ def run_part(unit: Unit, job: Job) -> tuple[dict, dict]:
     """Convert one unit; returns (part attributes as stored, runtime facts: seconds, peak RSS)."""
     t0 = time.perf_counter()
     writer = PartWriter(StoreFS(job.store_url), unit.part_id, job.spec, job.shard_size)
-    tally = _Tally()
+    tally = Tally()
     try:
-        for idx, data in _records(unit, tally, job.on_error):
+        for idx, data in unit_records(unit, tally, job.on_error):
             tally.records += 1
             try:
                 fmt = unit.fmt or detect_format(data, unit.path, idx)

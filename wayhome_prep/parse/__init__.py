@@ -12,7 +12,7 @@ from typing import Literal
 
 from ..errors import MissingDependencyError, NotWomdError, RecordError, ScenarioError
 from ..scenario import Scenario
-from .wire import LEN, WireError, iter_fields
+from .wire import LEN, WireError, fields as wire_fields
 
 Format = Literal["scenario", "tf_example"]
 FORMATS: tuple[str, ...] = ("scenario", "tf_example")
@@ -23,7 +23,7 @@ def detect_format(data: bytes, path: str = "", record: int = 0) -> Format:
     from .example import looks_like_example  # noqa: PLC0415
 
     try:
-        fields = {(fn, wt) for fn, wt, _, _ in iter_fields(data, 0, len(data))}
+        fields = {(fn, wt) for fn, wt, *_ in wire_fields(data, 0, len(data))}
     except (WireError, IndexError):
         fields = None
     if fields is not None:

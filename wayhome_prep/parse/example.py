@@ -17,7 +17,7 @@ from ..womd import (
     EXAMPLE_ROADGRAPH_CODES,
     NUM_STEPS,
 )
-from .wire import FIXED32, LEN, VARINT, WireError, as_int64, decode_packed_varints, iter_fields
+from .wire import FIXED32, LEN, VARINT, WireError, as_int64, decode_packed_varints, fields
 
 _BYTES, _FLOAT, _INT64 = 1, 2, 3
 
@@ -25,18 +25,18 @@ _BYTES, _FLOAT, _INT64 = 1, 2, 3
 def decode_example(buf: bytes) -> dict[str, np.ndarray | list[bytes]]:
     """tf.Example bytes -> {key: float32 array | int64 array | list of bytes}."""
     out: dict[str, np.ndarray | list[bytes]] = {}
-    for fn, wt, span, _ in iter_fields(buf, 0, len(buf)):
+    for fn, wt, s, e, _ in fields(buf, 0, len(buf)):
         if fn != 1 or wt != LEN:
             continue  # Example has only `features`
-        for efn, ewt, espan, _ in iter_fields(buf, *span):
+        for efn, ewt, es, ee, _ in fields(buf, s, e):
             if efn != 1 or ewt != LEN:
                 continue
             key, value = None, None
-            for kfn, kwt, kspan, _ in iter_fields(buf, *espan):
+            for kfn, kwt, ks, ke, _ in fields(buf, es, ee):
                 if kfn == 1 and kwt == LEN:
-                    key = buf[kspan[0] : kspan[1]].decode("utf-8", "replace")
+                    key = buf[ks:ke].decode("utf-8", "replace")
                 elif kfn == 2 and kwt == LEN:
-                    value = _decode_feature(buf, *kspan)
+                    value = _decode_feature(buf, ks, ke)
             if key is not None:
                 out[key] = value if value is not None else np.zeros(0, np.float32)
     return out
@@ -44,31 +44,30 @@ def decode_example(buf: bytes) -> dict[str, np.ndarray | list[bytes]]:
 
 def _decode_feature(buf: bytes, start: int, stop: int):
     value = None
-    for fn, wt, span, _ in iter_fields(buf, start, stop):
+    for fn, wt, fs, fe, _ in fields(buf, start, stop):
         if wt != LEN:
             continue
         if fn == _BYTES:
-            value = [buf[s:e] for f, w, (s, e), _ in iter_fields(buf, *span) if f == 1 and w == LEN]
+            value = [buf[s:e] for f, w, s, e, _ in fields(buf, fs, fe) if f == 1 and w == LEN]
         elif fn == _FLOAT:
             parts = []
-            for f, w, v, _ in iter_fields(buf, *span):
+            for f, w, s, e, _ in fields(buf, fs, fe):
                 if f != 1:
                     continue
                 if w == LEN:  # packed
-                    s, e = v
                     if (e - s) % 4:
                         raise WireError("packed float list length is not a multiple of 4")
                     parts.append(np.frombuffer(buf, "<f4", (e - s) // 4, s))
                 elif w == FIXED32:
-                    parts.append(np.frombuffer(buf, "<f4", 1, v[0]))
+                    parts.append(np.frombuffer(buf, "<f4", 1, s))
             value = np.concatenate(parts).astype(np.float32) if parts else np.zeros(0, np.float32)
         elif fn == _INT64:
             parts = []
-            for f, w, v, _ in iter_fields(buf, *span):
+            for f, w, s, e, v in fields(buf, fs, fe):
                 if f != 1:
                     continue
                 if w == LEN:
-                    parts.append(decode_packed_varints(buf, *v))
+                    parts.append(decode_packed_varints(buf, s, e))
                 elif w == VARINT:
                     parts.append(np.array([as_int64(v)], np.int64))
             value = np.concatenate(parts) if parts else np.zeros(0, np.int64)

@@ -34,7 +34,6 @@ from .records import (
     chain_py,
     decode_msg_py,
     decode_records,
-    fields,
     fill_block,
     layout,
     layout_ok,
@@ -45,7 +44,7 @@ from .records import (
     tag_byte,
     vvarint,
 )
-from .wire import FIXED32, FIXED64, LEN, VARINT, WireError, as_int32, as_int64, read_varint
+from .wire import FIXED32, FIXED64, LEN, VARINT, WireError, as_int32, as_int64, fields, read_varint
 
 
 # ----------------------------------------------------------------------------- specs

@@ -15,7 +15,7 @@ import struct
 import numpy as np
 
 from ..womd import NUM_STEPS
-from .wire import FIXED32, FIXED64, LEN, VARINT, WireError, as_int32, as_int64, read_varint
+from .wire import FIXED32, FIXED64, LEN, VARINT, WireError, as_int32, as_int64, fields, read_varint
 
 _WIRE = {"f8": FIXED64, "f4": FIXED32, "bool": VARINT, "i64": VARINT}
 
@@ -38,45 +38,6 @@ def tag_byte(field: int, wire: int) -> int:
 
 
 # ------------------------------------------------------------- generic Python decoding
-def fields(buf: bytes, pos: int, end: int):
-    """Yield (field, wire, value_start, value_end, varint_value) over buf[pos:end]."""
-    while pos < end:
-        tag = buf[pos]
-        if tag < 0x80:
-            pos += 1
-        else:
-            tag, pos = read_varint(buf, pos)
-        fn, wt = tag >> 3, tag & 7
-        if fn == 0:
-            raise WireError("field number 0")
-        if wt == LEN:
-            n = buf[pos]
-            if n < 0x80:
-                pos += 1
-            else:
-                n, pos = read_varint(buf, pos)
-            yield fn, wt, pos, pos + n, None
-            pos += n
-        elif wt == VARINT:
-            start = pos
-            v = buf[pos]
-            if v < 0x80:
-                pos += 1
-            else:
-                v, pos = read_varint(buf, pos)
-            yield fn, wt, start, pos, v
-        elif wt == FIXED64:
-            yield fn, wt, pos, pos + 8, None
-            pos += 8
-        elif wt == FIXED32:
-            yield fn, wt, pos, pos + 4, None
-            pos += 4
-        else:
-            raise Fallback(f"wire type {wt}")
-        if pos > end:
-            raise WireError("field runs past the end of its message")
-
-
 def skip_to(buf: bytes, pos: int, end: int, watch: frozenset) -> int:
     """Position of the first field at or after ``pos`` whose tag byte is in ``watch``,
     or ``end``. A tight loop: the tails of map features are walked with it."""

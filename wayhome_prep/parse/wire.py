@@ -44,51 +44,44 @@ def as_int32(v: int) -> int:
     return v - (1 << 32) if v >= 1 << 31 else v
 
 
-def iter_fields(buf: bytes, pos: int, end: int):
-    """Yield ``(field_number, wire_type, value, pos_after)`` over ``buf[pos:end]``.
-
-    value: the integer for varints, else the (start, stop) byte span of the payload.
-    """
+def fields(buf: bytes, pos: int, end: int):
+    """Yield ``(field, wire, value_start, value_end, varint_value)`` over ``buf[pos:end]``;
+    varint_value is None except for varints (whose value span is start..end too)."""
     while pos < end:
         tag = buf[pos]
         if tag < 0x80:
             pos += 1
         else:
             tag, pos = read_varint(buf, pos)
-        wt = tag & 7
-        fn = tag >> 3
+        fn, wt = tag >> 3, tag & 7
         if fn == 0:
-            raise WireError(f"field number 0 at byte {pos}")
+            raise WireError("field number 0")
         if wt == LEN:
             n = buf[pos] if pos < end else 0x80
             if n < 0x80:
                 pos += 1
             else:
                 n, pos = read_varint(buf, pos)
-            stop = pos + n
-            if stop > end:
-                raise WireError(f"field {fn} runs past the end of its message")
-            yield fn, wt, (pos, stop), stop
-            pos = stop
+            yield fn, wt, pos, pos + n, None
+            pos += n
         elif wt == VARINT:
-            v, pos = read_varint(buf, pos)
-            if pos > end:
-                raise WireError(f"field {fn} runs past the end of its message")
-            yield fn, wt, v, pos
+            start = pos
+            v = buf[pos] if pos < end else 0x80
+            if v < 0x80:
+                pos += 1
+            else:
+                v, pos = read_varint(buf, pos)
+            yield fn, wt, start, pos, v
         elif wt == FIXED64:
-            stop = pos + 8
-            if stop > end:
-                raise WireError(f"field {fn} runs past the end of its message")
-            yield fn, wt, (pos, stop), stop
-            pos = stop
+            yield fn, wt, pos, pos + 8, None
+            pos += 8
         elif wt == FIXED32:
-            stop = pos + 4
-            if stop > end:
-                raise WireError(f"field {fn} runs past the end of its message")
-            yield fn, wt, (pos, stop), stop
-            pos = stop
+            yield fn, wt, pos, pos + 4, None
+            pos += 4
         else:
             raise WireError(f"unsupported wire type {wt} (field {fn})")
+        if pos > end:
+            raise WireError(f"field {fn} runs past the end of its message")
 
 
 def decode_packed_varints(buf: bytes, start: int, stop: int) -> np.ndarray:
