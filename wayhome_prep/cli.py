@@ -49,7 +49,7 @@ def main():
 # ----------------------------------------------------------------------------- convert
 def _build_spec(config, scaling, ppm, base_ppm, time_scales, horizons, target, sigma_px, grid,
                 anchor, all_agents, antialias):
-    from .specs import BuildSpec, GridSpec, ScalingSpec, SelectSpec, load_spec  # noqa: PLC0415
+    from .specs import GridSpec, ScalingSpec, SelectSpec, load_spec  # noqa: PLC0415
     from .specs import RasterSpec, TargetSpec, load_time_table, parse_horizons  # noqa: PLC0415
 
     spec = load_spec(config)
@@ -74,8 +74,7 @@ def _build_spec(config, scaling, ppm, base_ppm, time_scales, horizons, target, s
         changes["select"] = SelectSpec(all_agents=True)
     if antialias:
         changes["raster"] = RasterSpec(antialias=True)
-    return BuildSpec(**{**{k: getattr(spec, k) for k in ("grid", "scaling", "horizons", "target",
-                                                            "select", "raster")}, **changes})
+    return spec.with_(**changes)
 
 
 def _grid_size(text: str) -> tuple[int, int]:
